@@ -301,7 +301,6 @@ def profile_text(prof: cProfile.Profile, top: int = 30) -> str:
 def kernel_costs(model: RobotModel, repeats: int = 2000) -> dict:
     """Median cost [us] of the compiled calls one cycle makes, at a mid-session state of the
     benchmark (for splitting the cycle into compiled work and Python overhead)."""
-    import daqp  # noqa: F401  (the backend imports it)
     from scipy.linalg import lapack
 
     ctl = make_controller(model)

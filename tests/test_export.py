@@ -88,7 +88,9 @@ def test_rapid_lines_match_the_grammar_and_round_trip(panda_program):
         assert abs(np.linalg.norm(quaternion) - 1.0) < VALUE_TOL
         cf1, cf4, cf6, cfx = (int(v) for v in rt["robconf"].split(", "))
         assert (cf1, cf4, cf6, cfx) == tuple(int(math.floor(w.q[j] / (math.pi / 2))) for j in (0, 3, 5)) + (0,)
-        assert rt["extax"] == ", ".join(["9E9"] * 6)
+        # external axes as in the jointtarget: a 7th joint's angle in eax_a, the rest 9E9
+        assert rt["extax"] == jt["extax"]
+        assert rt["extax"].split(", ")[1:] == ["9E9"] * 5
         # the instruction: MoveJ at VelSet 100 f with vmax, MoveL at VelSet 100 with sp_<name> [mm/s]
         item = next(velsets)
         while "override" in item:

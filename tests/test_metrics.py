@@ -69,7 +69,12 @@ def test_rotation_segment_measures_rotation_and_tilt():
     assert seg["mode"] == "rotation" and seg["intended_axis"] == "z" and seg["selected_axis"] is None
     last = 1.8 - 0.004
     assert seg["rotation"] == pytest.approx(math.degrees(0.5 * (last - 1.0)), rel=1e-6)
-    assert seg["orientation_dev_max_deg"] == pytest.approx(math.degrees(1e-4 * 0.5 * (last - 1.0)), rel=1e-3)
+    # the z axis tilts by the swing of R = exp(theta n), n = (1e-4, 0, 1)/|.|:
+    # cos(tilt) = (n.z)^2 + (1 - (n.z)^2) cos(theta)
+    theta = 0.5 * (last - 1.0) * math.hypot(1.0, 1e-4)
+    nz2 = 1.0 / (1.0 + 1e-8)
+    tilt = math.acos(nz2 + (1.0 - nz2) * math.cos(theta))
+    assert seg["orientation_dev_max_deg"] == pytest.approx(math.degrees(tilt), rel=1e-3)
     assert seg["off_axis_max"] == 0.0 and seg["travel"] == 0.0
     assert seg["latency"] == pytest.approx(0.5, abs=1e-9)
 

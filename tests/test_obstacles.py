@@ -72,7 +72,8 @@ def test_box_vertices_and_bounds():
     local = (box.vertices - box.center) @ box.rotation
     np.testing.assert_allclose(np.abs(local), np.tile([0.1, 0.2, 0.3], (8, 1)), atol=1e-12)
     np.testing.assert_allclose(box.rotation, pin.rpy.rpyToMatrix(0.3, -0.2, 1.1), atol=1e-12)
-    assert np.all(np.linalg.norm(box.vertices - box.center, axis=1) <= box.bounding_radius + 1e-12)
+    c, R, half = box.bounding_box
+    assert np.all(np.abs((box.vertices - c) @ R) <= half + 1e-12)  # the pre-filter's box holds the set
     assert not box.vertices.flags.writeable
 
 
@@ -97,7 +98,9 @@ def test_hull_keeps_only_extreme_points():
 def test_point_obstacle():
     p = PointObstacle([0.6, 0.0, 0.4])
     np.testing.assert_array_equal(p.vertices, [[0.6, 0.0, 0.4]])
-    assert p.bounding_radius == 0.0
+    c, _, half = p.bounding_box
+    np.testing.assert_allclose(c, [0.6, 0.0, 0.4], atol=1e-12)
+    np.testing.assert_allclose(half, 0.0, atol=1e-12)
 
 
 @pytest.mark.parametrize("data, message", [

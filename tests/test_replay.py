@@ -18,10 +18,10 @@ from leadthrough.errors import ConfigError, LeadThroughError
 from leadthrough.motion.obstacles import obstacles_from_list
 from leadthrough.scenario.operator import ScriptedOperator
 from leadthrough.scenario.runner import build_model, initial_pose, plant_config
-from leadthrough.scenario.schema import scenario_from_dict
+from leadthrough.scenario.schema import load_scenario, scenario_from_dict
 from leadthrough.scenario.tables import Table
 from leadthrough.sim.plant import Plant
-from leadthrough.teach.cli import build_parser, load_replay_scenario
+from leadthrough.teach.cli import build_parser
 from leadthrough.teach.program import Program, Waypoint, program_from_waypoints
 from leadthrough.teach.replay import ReplayConfig, Replayer, ReplayRefused, ReplaySetup, _ruckig
 from leadthrough.teach.store import StoreRecorder, parse_store_entries
@@ -219,6 +219,6 @@ def test_refusals_and_mismatches(panda, ur5):
 
 
 def test_replay_scenario_loader_skips_store_entries():
-    scenario = load_replay_scenario(TEACH)
+    scenario = load_scenario(TEACH)
     assert scenario.name == "teach" and len(scenario.obstacles) == 1
     assert ReplayConfig().position_tolerance == 1e-4

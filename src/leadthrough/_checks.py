@@ -108,6 +108,13 @@ def vector(field: str, value: Any, size: int | None = None, *, minimum: float | 
     return arr
 
 
+def readonly_view(arr: np.ndarray) -> np.ndarray:
+    """A read-only view of ``arr``: callers see every update, and cannot write through it."""
+    view = arr.view()
+    view.flags.writeable = False
+    return view
+
+
 def frozen_array(arr: np.ndarray) -> np.ndarray:
     """Make an array read-only, so a frozen dataclass stays frozen."""
     arr = np.array(arr, dtype=float, copy=True)

@@ -228,6 +228,9 @@ def main(argv: list[str] | None = None) -> int:
     except LeadThroughError as exc:
         print(f"leadthrough {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except (OSError, UnicodeDecodeError) as exc:  # unreadable input, unwritable output
+        print(f"leadthrough {args.command}: error: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"leadthrough {args.command}: interrupted", file=sys.stderr)
         return 130

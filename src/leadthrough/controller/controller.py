@@ -36,7 +36,7 @@ from ..guidance.state_machine import AxisStateMachine, State
 from ..guidance.voting import VotingSystem
 from ..motion.joint_bounds import JointAccelerationBounds
 from ..motion.kinematics import ReferenceKinematics
-from ..motion.motion_qp import MotionQP, MotionStatus, TaskTarget
+from ..motion.motion_qp import SPEED_MARGIN, MotionQP, MotionStatus, TaskTarget
 from ..motion.references import ReferenceIntegrator
 from ..motion.safety_rows import SafetyConstraints
 from ..motion.task import AxisTask
@@ -124,15 +124,16 @@ class LeadThroughController:
         self._motion: str | None = None  # "translation" / "rotation": an axis filter is moving
         self._last_status = CycleStatus.OK
         self._accel = np.zeros(6)
-        self._twist_limit = np.array([cfg.v_max, cfg.w_max]) * (1.0 - 1e-3)
+        self._twist_limit = np.array([cfg.v_max, cfg.w_max]) * (1.0 - SPEED_MARGIN)
         self._accel_limit = np.array([cfg.task_acceleration, cfg.task_angular_acceleration])
         self._no_rows = (None, None)
 
     # -- set-up -------------------------------------------------------------------------------
     def reset(self, q: np.ndarray, qd: np.ndarray | None = None, t: float = 0.0) -> None:
-        """Start at the measured pose q [rad] (robot at rest unless qd is given)."""
-        qd = np.zeros(self.n) if qd is None else qd
-        self.references.reset(q, np.zeros(self.n))
+        """Start at the measured pose q [rad] (robot at rest unless qd [rad/s] is given) at
+        time t [s]; the first sample may carry the same time stamp."""
+        qd = np.zeros(self.n) if qd is None else np.asarray(qd, dtype=float)
+        self.references.reset(q, qd)
         self.rest_posture = np.array(q, dtype=float)
         self.qp.set_rest_posture(self.rest_posture, self.config.rest_gain)
         self.observer.reset(q, qd)
@@ -142,9 +143,24 @@ class LeadThroughController:
         self.task.hold(self.kin.position, self.kin.rotation)
         self.plain.start(self.kin.position, self.kin.rotation)
         self.qp.reset_warm_start()
-        self.supervisor.reset(q, None)
-        self._last_good.q[:] = q
-        self._last_good.qd[:] = qd
+        # a new session: forget every event, latch and sample of the previous one (this also
+        # clears a protective stop: resetting the controller is the explicit reset)
+        self.supervisor.reset(q)  # no sample seen yet: the first one may be stamped t
+        self.supervisor.pop_events()
+        self.fsm.pop_events()
+        self.events = []
+        self._forced_disable.clear()
+        good = self._last_good
+        good.t, good.enabled, good.orientation = t, True, False
+        good.q[:] = q
+        good.qd[:] = qd
+        good.tau[:] = 0.0
+        self._was_enabled, self._was_orientation = True, False
+        cmd = self.command
+        cmd.wrench[:] = 0.0
+        cmd.status, cmd.safety, cmd.protective_stop = CycleStatus.OK, Outcome.CONTINUE, False
+        cmd.majority = cmd.axis = None
+        cmd.slack, cmd.min_distance = 0.0, float("inf")
         self._brake_next = False
         self._released_since_stop = False
         self._observer_armed = False
@@ -230,6 +246,9 @@ class LeadThroughController:
             rows = self.safety.update(refs.q, refs.qd, self.kin)
             obstacle_A, obstacle_b = rows.A, rows.b
             cmd.min_distance = rows.min_distance
+            if not rows.ok:  # no rows could be built: never move on without them
+                outcome = max(outcome, Outcome.BRAKE)
+                self._brake_next = True
         else:
             obstacle_A, obstacle_b = self._no_rows
         lo, hi = self.bounds.update(refs.q, refs.qd)
@@ -325,6 +344,7 @@ class LeadThroughController:
     def _axis_reference(self, state: State, mu: np.ndarray, enabled: bool) -> None:
         fsm, kin = self.fsm, self.kin
         if fsm.entered_axis:
+            self.qp.reset_warm_start()  # the speed cap's history belongs to the last axis
             rotational = fsm.mode == "rotation"
             if rotational:
                 self.rotation.start(kin.rotation, fsm.axis)
@@ -335,15 +355,21 @@ class LeadThroughController:
         if self._motion is None:
             self.task.fill(kin, self.target, 0.0, 0.0, 0.0, 0.0)
             return
-        flt = (self.rotation if self._motion == "rotation" else self.translation).filter
+        rotational = self._motion == "rotation"
+        admittance = self.rotation if rotational else self.translation
+        flt = admittance.filter
         sigma, sigma_dot = flt.sigma, flt.sigma_dot
         if state in _AXIS_STATES:
-            flt.update(float(fsm.n @ mu))
+            admittance.update(float(fsm.n @ mu))  # publishes its reference too (anti-windup uses it)
         else:  # Stop / Disabled: brake along the axis at the task acceleration limit
-            limit = self._accel_limit[1 if self._motion == "rotation" else 0] * self.dt
+            limit = self._accel_limit[1 if rotational else 0] * self.dt
             speed = max(abs(sigma_dot) - limit, 0.0)
             next_dot = math.copysign(speed, sigma_dot)
-            flt.overwrite(sigma + 0.5 * self.dt * (sigma_dot + next_dot), next_dot)
+            braked = sigma + 0.5 * self.dt * (sigma_dot + next_dot)
+            if rotational:
+                self.rotation.overwrite(braked, next_dot)
+            else:
+                flt.overwrite(braked, next_dot)
             if speed == 0.0 and self._at_rest():
                 self._motion = None
                 self.task.hold(kin.position, kin.rotation)

@@ -105,6 +105,7 @@ class Supervisor:
         self.joint_names = model.joint_names
         n = model.n
         self._n = n
+        self._shape = (n,)
         lo, hi = self.q_min, self.q_max
         finite = np.isfinite(lo) & np.isfinite(hi)
         self._q_center = np.where(finite, 0.5 * (lo + hi), 0.0)
@@ -140,6 +141,9 @@ class Supervisor:
         self.sample_ok = False
         t = m.t
         q, qd, tau = m.q, m.qd, m.tau
+        if not self._well_formed(t, q, qd, tau):
+            t = t if isinstance(t, (int, float)) and not isinstance(t, bool) else math.nan
+            return self._bad(t, "malformed")
         if self._last_t is not None and t <= self._last_t:
             return self._bad(t, "stale", last_t=self._last_t)
         # fast path: one buffer of |signal - centre| - half range over q, qd and tau; all
@@ -190,10 +194,20 @@ class Supervisor:
             self._near[:] = False
         return Outcome.PROTECTIVE_STOP if self.stopped else outcome
 
+    def _well_formed(self, t, q, qd, tau) -> bool:
+        """Time a real number, q, qd, tau real arrays of shape (n,)."""
+        if isinstance(t, bool) or not isinstance(t, (int, float, np.floating, np.integer)):
+            return False
+        shape = self._shape
+        for x in (q, qd, tau):
+            if not isinstance(x, np.ndarray) or x.shape != shape or x.dtype.kind not in "fiu":
+                return False
+        return True
+
     def check_wrench(self, t: float, wrench: np.ndarray) -> Outcome:
         force = math.sqrt(float(wrench[0] ** 2 + wrench[1] ** 2 + wrench[2] ** 2))
         moment = math.sqrt(float(wrench[3] ** 2 + wrench[4] ** 2 + wrench[5] ** 2))
-        if force > self.config.max_force or moment > self.config.max_moment:
+        if not (force <= self.config.max_force and moment <= self.config.max_moment):  # NaN too
             return self.stop(t, "excessive_wrench", force=force, moment=moment)
         return Outcome.PROTECTIVE_STOP if self.stopped else Outcome.CONTINUE
 
@@ -222,7 +236,8 @@ class Supervisor:
 
     # -- helpers ------------------------------------------------------------------------------
     def _since_good(self, t: float) -> float:
-        return t - self._good_t if self._good_t is not None else self.dt
+        # capped so an absurd time stamp cannot overflow the allowed-step product
+        return min(t - self._good_t, 1e6) if self._good_t is not None else self.dt
 
     def _arrived(self, t: float) -> None:
         """A held sample still arrived on time: it is not a missed one (q stays the last good)."""

@@ -104,6 +104,8 @@ class ObserverConfig:
     def gains(self, n: int) -> np.ndarray:
         if isinstance(self.gain, float):
             return np.full(n, self.gain)
+        if len(self.gain) == 1:
+            return np.full(n, self.gain[0])
         if len(self.gain) != n:
             raise ConfigError("observer.gain", list(self.gain), f"must have 1 or {n} entries (one per joint)")
         return np.array(self.gain)
@@ -219,7 +221,6 @@ class MomentumObserver:
         self._pin_model = model.pin_model
         self._data = model.new_data()
         self._tcp = model.tcp_frame_id
-        self._identity_config = model.nq_pinocchio == n and not model.continuous.any()
         self._config_buf = np.zeros(model.nq_pinocchio)
         self._pinv = DampedPseudoInverse(n, config.singular_eps, config.damping_max)
         # state and work buffers, preallocated (update's only allocations are LAPACK's outputs)
@@ -230,9 +231,6 @@ class MomentumObserver:
         self._last_rate = np.zeros(n)    # beta + r of the last good sample (bad-sample hold)
         self._f = np.zeros(n)
         self._r_new = np.zeros(n)
-        self._fv = np.array(self.friction.viscous)
-        self._fs = np.array(self.friction.static)
-        self._inv_eps = 1.0 / self.friction.velocity_eps
         self._tmp = np.zeros(n)
         self.residual_raw = np.zeros(n)
         self.residual = np.zeros(n)
@@ -248,8 +246,6 @@ class MomentumObserver:
 
     # -- state ----------------------------------------------------------------------------
     def _config(self, q: np.ndarray) -> np.ndarray:
-        if self._identity_config:
-            return q
         return self.model.configuration(q, self._config_buf)
 
     def reset(self, q: np.ndarray, qd: np.ndarray) -> None:
@@ -286,6 +282,15 @@ class MomentumObserver:
     def update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """One observer cycle (eqs. 6, 7); returns the TCP wrench mu (6,) [N, N m] (reused).
 
+        Never raises for a bad sample (wrong shape or type, NaN, ...): it is held instead."""
+        try:
+            return self._update(q, qd, tau)
+        except Exception:  # noqa: BLE001 - the control loop gets a status, never a raise
+            return self._bad_sample()
+
+    def _update(self, q: np.ndarray, qd: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The cycle of :meth:`update`.
+
         The first update after construction initialises p_0 from this sample if ``reset``
         was not called. Non-finite input: see the module docstring (status BAD_INPUT).
         """
@@ -302,13 +307,7 @@ class MomentumObserver:
         np.dot(qd, pin.computeCoriolisMatrix(model, data, cfg, qd), out=beta)
         beta += tau
         beta -= pin.computeGeneralizedGravity(model, data, cfg)
-        f = self._f
-        np.multiply(qd, self._inv_eps, out=f)
-        np.clip(f, -1.0, 1.0, out=f)
-        f *= self._fs
-        beta -= f
-        np.multiply(qd, self._fv, out=f)
-        beta -= f
+        beta -= self.friction.torque(qd, out=self._f)
         # r_k = (I + dt K)^-1 K [p_k - p_0 - v_k - beta_k dt]
         np.subtract(p, self._p0, out=r)
         r -= self._v

@@ -139,6 +139,8 @@ class AdmittanceFilter:
         return self.sigma, self.sigma_dot
 
     def overwrite(self, sigma: float, sigma_dot: float) -> None:
+        if not (math.isfinite(sigma) and math.isfinite(sigma_dot)):
+            return  # a non-finite command must not poison the filter for good
         """Anti-windup, eqs. (30), (31): take the state the robot is actually commanded."""
         self.sigma = float(sigma)
         self.sigma_dot = float(sigma_dot)
@@ -150,10 +152,7 @@ def _axis_index(axis) -> int:
     return int(axis)
 
 
-def _readonly(arr: np.ndarray) -> np.ndarray:
-    view = arr.view()
-    view.flags.writeable = False
-    return view
+_readonly = _checks.readonly_view
 
 
 class TranslationAdmittance:
@@ -273,7 +272,8 @@ class RotationAdmittance:
         (before or after Rot(e, theta)) changes theta only at second order.
         """
         i = self.axis
-        theta = self.filter.sigma + pin.log3(R_cmd @ self._R.T)[i]
+        # the angle of the published R_ref (the filter may have been stepped without publishing)
+        theta = self._w[i] + pin.log3(R_cmd @ self._R.T)[i]
         self.filter.overwrite(theta, omega_cmd[i])
         self._publish()
 

@@ -29,6 +29,7 @@ The counts are kept incrementally, so an update is O(1) whatever the buffer leng
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 
@@ -144,8 +145,8 @@ class VotingSystem:
         code, largest = (0, a0) if a0 >= a1 else (1, a1)
         if a2 > largest:
             code, largest = 2, a2
-        if not largest > self._deadband[orientation]:  # also catches NaN
-            code = _BLANK
+        if not (largest > self._deadband[orientation] and math.isfinite(a0 + a1 + a2)):
+            code = _BLANK  # below the deadband, or a non-finite estimate
 
         counts = self._counts
         head = self._head

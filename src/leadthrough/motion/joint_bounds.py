@@ -42,7 +42,6 @@ class JointAccelerationBounds:
         self.lower = np.zeros(n)
         self.upper = np.zeros(n)
         self._a = np.zeros(n)
-        self._b = np.zeros(n)
         self._room = np.zeros(n)
         self._finite_hi = np.isfinite(self.q_max)
         self._finite_lo = np.isfinite(self.q_min)

@@ -15,8 +15,8 @@ Three kinds, all fixed in the base frame and validated at construction:
 
 Every obstacle exposes ``vertices`` (box: its 8 corners; point: itself; hull: its extreme
 points) — the points at which the vertex formulation of the safety constraints is enforced —
-a coal collision ``geometry`` with its base-frame ``transform``, and a bounding sphere
-(``center``, ``bounding_radius``) for the cheap distance pre-filter.
+a coal collision ``geometry`` with its base-frame ``transform``, and an oriented bounding box
+(``bounding_box``) for the cheap distance pre-filter.
 
 Scenario-file syntax (``[[obstacles]]`` tables, see ``docs/scenarios.md``)::
 
@@ -52,8 +52,7 @@ class Obstacle:
     Attributes:
         kind: ``"box"``, ``"hull"`` or ``"point"``.
         vertices: [m] (p, 3) read-only — the extreme points of the set, base frame.
-        center: [m] (3,) centre of the bounding sphere.
-        bounding_radius: [m] radius of a sphere about ``center`` containing the set.
+        center: [m] (3,) centre of the axis-aligned box around ``vertices``.
         bounding_box: (center [m] (3,), rotation (3, 3), half_size [m] (3,)) of an oriented box
             containing the set (a box: itself; a hull: its principal-axes box; a point: itself).
         geometry: the coal collision geometry (in its own frame).
@@ -66,7 +65,6 @@ class Obstacle:
         self._vertices = _checks.frozen_array(vertices)
         center = 0.5 * (self._vertices.min(axis=0) + self._vertices.max(axis=0))
         self._center = _checks.frozen_array(center)
-        self._bounding_radius = float(np.max(np.linalg.norm(self._vertices - center, axis=1)))
         self._geometry = geometry
         self._transform = transform
         self._bounding_box = _principal_box(self._vertices)
@@ -78,10 +76,6 @@ class Obstacle:
     @property
     def center(self) -> np.ndarray:
         return self._center
-
-    @property
-    def bounding_radius(self) -> float:
-        return self._bounding_radius
 
     @property
     def bounding_box(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

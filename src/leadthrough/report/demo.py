@@ -33,7 +33,9 @@ def scenario_dir() -> Path:
 
 
 def run_demo(out: Path, *, progress: bool = True, log=print) -> list[Path]:
+    from ..estimation.inertia import InertialParameters, apply_inertial_parameters
     from ..estimation.procedure import run_simulated
+    from ..robot.friction import FrictionParameters
     from ..robot import RobotModel
     from ..scenario import load_scenario, run_scenario
     from ..scenario.outputs import write_run
@@ -47,10 +49,14 @@ def run_demo(out: Path, *, progress: bool = True, log=print) -> list[Path]:
     pcfg = plant_config(scenarios["exp1"], model)
     log("identifying friction and inertial parameters on the simulated Panda ...")
     _, ident = run_simulated(model, out / "identify", plant_config=pcfg, progress=progress)
+    # the experiments use these very parameters (their scenarios ask for "identified" on this truth)
+    friction = FrictionParameters.load(out / "identify" / "friction.toml", n=model.n)
+    observer_model = apply_inertial_parameters(model, InertialParameters.load(out / "identify" / "inertia.toml", model))
     results = {}
     for name, title in EXPERIMENTS:
         log(f"running {name} ...")
-        result = run_scenario(scenarios[name], progress=progress, model=model)
+        result = run_scenario(scenarios[name], progress=progress, model=model, friction=friction,
+                              observer_model=observer_model, parameters_from=out / "identify")
         write_run(result, out / name)
         results[name] = result
     doc = build_report(model, ident, results, time.perf_counter() - start)

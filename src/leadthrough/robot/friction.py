@@ -31,6 +31,7 @@ class FrictionParameters:
     static: np.ndarray
     velocity_eps: float = DEFAULT_VELOCITY_EPS
     _inv_eps: float = field(init=False, repr=False, compare=False)
+    _scratch: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         viscous = _checks.vector("friction.viscous", self.viscous, minimum=0.0)
@@ -40,6 +41,7 @@ class FrictionParameters:
         object.__setattr__(self, "static", _checks.frozen_array(static))
         object.__setattr__(self, "velocity_eps", eps)
         object.__setattr__(self, "_inv_eps", 1.0 / eps)
+        object.__setattr__(self, "_scratch", np.zeros(viscous.size))
 
     @classmethod
     def zero(cls, n: int) -> "FrictionParameters":
@@ -54,9 +56,12 @@ class FrictionParameters:
         if out is None:
             out = np.empty(self.viscous.size)
         np.multiply(qd, self._inv_eps, out=out)
-        np.clip(out, -1.0, 1.0, out=out)
+        np.minimum(out, 1.0, out=out)
+        np.maximum(out, -1.0, out=out)
         out *= self.static
-        out += self.viscous * qd
+        scratch = self._scratch
+        np.multiply(self.viscous, qd, out=scratch)
+        out += scratch
         return out
 
     def regressor(self, qd: np.ndarray) -> np.ndarray:

@@ -100,20 +100,16 @@ class RobotModel:
         if self.friction.n != self.n:
             raise ConfigError("robot.friction.viscous", list(self.friction.viscous),
                               f"must have {self.n} entries (one per joint)")
-        self.home = (np.zeros(self.n) if spec.home is None else
-                     _checks.frozen_array(_checks.vector("robot.home", spec.home, self.n)))
+        self.home = _checks.frozen_array(np.zeros(self.n) if spec.home is None else
+                                         _checks.vector("robot.home", spec.home, self.n))
+        self.link_names = tuple(f.name for f in model.frames if f.type == pin.FrameType.BODY)
         self.tcp_frame = spec.tcp
         self.tcp_frame_id = self._find_link_frame(model, spec.tcp, "TCP frame")
-        self.link_names = tuple(f.name for f in model.frames if f.type == pin.FrameType.BODY)
         self.capsules = self._build_capsules(model, geom, spec)
         self.capsule_frame_ids = self._add_capsule_frames(model)
         self.pin_model = model
         self.geometry_model = geom
         self._data = model.createData()
-        self._q = np.zeros(model.nq)
-        # Pinocchio 3 fills only the upper triangle of crba's result, Pinocchio 4 all of it
-        probe = pin.crba(model, self._data, pin.neutral(model))
-        self._crba_symmetric = bool(np.allclose(probe, probe.T))
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
@@ -193,7 +189,7 @@ class RobotModel:
         self.qdd_max = _checks.frozen_array(qdd_max)
 
     def _find_link_frame(self, model, name: str, what: str) -> int:
-        links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        links = self.link_names
         if name not in links:
             raise RobotModelError(f"{what} {name!r} is not a link of {self.urdf_path.name}; "
                                   f"links are {choices_text(links)}")
@@ -273,10 +269,8 @@ class RobotModel:
     # -- dynamics (eq. 1) -----------------------------------------------------------------------
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """B(q) [kg m^2], armature included, full symmetric (n, n)."""
-        M = pin.crba(self.pin_model, self._data, self.configuration(q))
-        if self._crba_symmetric:
-            return M.copy()
-        return np.triu(M) + np.triu(M, 1).T
+        # the Python binding returns the full symmetric matrix (it symmetrises crba's result)
+        return pin.crba(self.pin_model, self._data, self.configuration(q)).copy()
 
     def coriolis_matrix(self, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """C(q, qd) [kg m^2/s] with Bdot - 2C skew-symmetric (Pinocchio's factorisation)."""
@@ -310,12 +304,6 @@ class RobotModel:
     def tcp_pose(self, q: np.ndarray) -> Pose:
         pin.framesForwardKinematics(self.pin_model, self._data, self.configuration(q))
         placement = self._data.oMf[self.tcp_frame_id]
-        return Pose(placement.translation.copy(), placement.rotation.copy())
-
-    def frame_pose(self, q: np.ndarray, frame: str) -> Pose:
-        fid = self._find_link_frame(self.pin_model, frame, "frame")
-        pin.framesForwardKinematics(self.pin_model, self._data, self.configuration(q))
-        placement = self._data.oMf[fid]
         return Pose(placement.translation.copy(), placement.rotation.copy())
 
     def tcp_jacobian(self, q: np.ndarray) -> np.ndarray:

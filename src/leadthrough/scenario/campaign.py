@@ -17,9 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
+from .schema import FAULT_KINDS
+
 SPEED_TOLERANCE = 1.01  # a breach is a TCP speed above 1.01 x its limit
 DISTANCE_TOLERANCE = 1e-3  # [m] a breach is a distance below clearance - 1 mm
-FAULT_KINDS = ("nan", "stale", "drop", "spike", "jump", "overrun")
 
 _model = None
 

@@ -100,8 +100,10 @@ def segment_metrics(scenario: Scenario, log: RunLog, index: int, speed: np.ndarr
         out["travel"] = float(displacement[-1] @ e)
         out["off_axis_max"] = float(np.linalg.norm(displacement, axis=1).max())
         out["rotation"] = float(np.degrees(rotvecs[-1] @ e))
-        perpendicular = rotvecs - np.outer(rotvecs @ e, e)
-        out["orientation_dev_max_deg"] = float(np.degrees(np.linalg.norm(perpendicular, axis=1).max()))
+        # the tilt of the axis itself (the swing of R R0^T): exact whatever the turn about it
+        relative = np.einsum("kij,jl->kil", log.tcp_rotation[inside], R0.T)
+        cosines = np.clip(np.einsum("i,kij,j->k", e, relative, e), -1.0, 1.0)
+        out["orientation_dev_max_deg"] = float(np.degrees(np.arccos(cosines).max()))
     else:
         along = displacement @ e
         out["travel"] = float(along[-1])

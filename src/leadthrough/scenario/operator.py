@@ -24,6 +24,7 @@ class ScriptedOperator:
         self.enable = True
         self.orientation = False
         self.segment = -1
+        self.ramping = False  # the last wrench was inside a ramp (it changes within a cycle)
         self._next = 0
 
     def reset(self) -> None:
@@ -39,9 +40,12 @@ class ScriptedOperator:
         segments = self.segments
         while self._next < len(segments) and segments[self._next].end <= t:
             self._next += 1
+        # a segment that starts or ends within the next 10 ms: evaluate every plant step
+        upcoming = self._next < len(segments) and segments[self._next].start - t < 0.01
         self.wrench[:] = 0.0
         self.enable = True
         self.segment = -1
+        self.ramping = upcoming
         if self._next < len(segments) and segments[self._next].start <= t:
             seg = segments[self._next]
             self.segment = self._next
@@ -50,6 +54,7 @@ class ScriptedOperator:
                 self.enable = False
             elif seg.kind == "push":
                 w = envelope(t, seg.start, seg.end, seg.ramp)
+                self.ramping = w < 1.0 or t + 0.01 >= seg.end - seg.ramp
                 self.wrench[:3] = w * seg.force
                 self.wrench[3:] = w * seg.torque
             else:
@@ -58,7 +63,9 @@ class ScriptedOperator:
                 norm = float(np.linalg.norm(pull))
                 if norm > seg.max_force:
                     pull *= seg.max_force / norm
-                self.wrench[:3] = envelope(t, seg.start, seg.end, seg.ramp) * pull
+                w = envelope(t, seg.start, seg.end, seg.ramp)
+                self.ramping = w < 1.0 or t + 0.01 >= seg.end - seg.ramp
+                self.wrench[:3] = w * pull
         return self.wrench
 
 

@@ -20,6 +20,7 @@ from ..errors import ConfigError
 from ..guidance.state_machine import State
 from ..motion.obstacles import obstacles_from_list
 from ..robot.model import RobotModel
+from ..sim.distance_schedule import DistanceSchedule
 from ..sim.plant import Plant, PlantConfig
 from .metrics import compute_metrics
 from .faults import FaultInjector
@@ -27,7 +28,6 @@ from .operator import ScriptedOperator
 from .runlog import RunLog
 from .schema import Scenario
 
-DISTANCE_EXACT_BELOW = 0.15  # [m] obstacle distances are recomputed whenever they could be below this
 LINK_SPEED_BOUND = 2.0  # [m/s] no point of the arm moves faster in lead-through (for the schedule)
 
 
@@ -90,33 +90,13 @@ def initial_pose(scenario: Scenario, model: RobotModel) -> np.ndarray:
     return q0
 
 
-class _DistanceSchedule:
-    """Exact plant distances whenever they could matter, cheap otherwise: an obstacle whose
-    last distance d was measured at t0 is re-measured once d - v (t - t0) < 0.15 m."""
-
-    def __init__(self, plant: Plant):
-        self.plant = plant
-        k = len(plant.obstacles)
-        self.last = np.full(k, -np.inf)
-        self.when = np.zeros(k)
-        self._due = np.ones(k, dtype=bool)
-
-    def measure(self, t: float) -> float:
-        if not self.plant.obstacles:
-            return math.nan
-        np.less(self.last - LINK_SPEED_BOUND * (t - self.when), DISTANCE_EXACT_BELOW, out=self._due)
-        if self._due.any():
-            distances = self.plant.obstacle_distances(distmax=1.0)
-            self.last[self._due] = distances[self._due]
-            self.when[self._due] = t
-        return float(self.last.min())
-
-
 def run_scenario(scenario: Scenario, *, progress: bool = False, friction=None, observer_model=None,
-                 recorder=None, model: RobotModel | None = None, cache: Path | None = None) -> RunResult:
+                 recorder=None, model: RobotModel | None = None, cache: Path | None = None,
+                 parameters_from: Path | None = None) -> RunResult:
     """Simulate ``scenario``. ``controller.friction = "identified"`` identifies the plant
     first (cached, see :mod:`leadthrough.scenario.identified`); ``friction`` and
-    ``observer_model`` override what the scenario would use."""
+    ``observer_model`` override what the scenario would use (``parameters_from``: where they
+    came from, for metrics.json)."""
     wall_start = time.perf_counter()
     model = model or build_model(scenario)
     obstacles = obstacles_from_list(scenario.obstacles) if scenario.obstacles else ()
@@ -130,7 +110,7 @@ def run_scenario(scenario: Scenario, *, progress: bool = False, friction=None, o
     if abs(ratio - substeps) > 1e-9 or substeps < 1:
         raise ConfigError("controller.rate_hz", cfg.rate_hz,
                           f"must divide plant.rate_hz ({pcfg.rate_hz:g} Hz) into a whole number of steps")
-    identified_from = None
+    identified_from = parameters_from
     if friction is None:
         if scenario.friction == "identified":
             from .identified import identified_parameters
@@ -156,10 +136,12 @@ def run_scenario(scenario: Scenario, *, progress: bool = False, friction=None, o
 
     cycles = int(math.floor(scenario.duration * cfg.rate_hz + 1e-9))
     log = RunLog(cycles, model.n, model.joint_names, BLOCKS)
-    distances = _DistanceSchedule(plant)
+    distances = DistanceSchedule(plant, LINK_SPEED_BOUND)
     meas = Measurement.zeros(model.n)
-    q_hold = np.array(q0, dtype=float)
-    qd_hold = np.zeros(model.n)
+    dt = cfg.dt
+    q_hold = np.array(q0, dtype=float)  # where the servo holds when a sample is dropped
+    q_start = np.zeros(model.n)
+    qd_start = np.zeros(model.n)
     status = "ok"
     bar = _progress_bar(cycles, scenario.name, progress)
     sample = plant._sample
@@ -180,18 +162,26 @@ def run_scenario(scenario: Scenario, *, progress: bool = False, friction=None, o
             plant.set_reference(q_hold, np.zeros(model.n))
         else:
             cmd = controller.step(meas)
-            plant.set_reference(q_hold, qd_hold, cmd.u)
+            # the step's start, from the command by eqs. (28), (29) (it is not the previous
+            # command after the controller restarted its references from the measurement)
+            np.multiply(cmd.u, dt, out=qd_start)
+            np.subtract(cmd.qd_ref, qd_start, out=qd_start)
+            np.multiply(cmd.u, 0.5 * dt * dt, out=q_start)
+            q_start += dt * qd_start
+            np.subtract(cmd.q_ref, q_start, out=q_start)
+            plant.set_reference(q_start, qd_start, cmd.u)
             q_hold[:] = cmd.q_ref
-            qd_hold[:] = cmd.qd_ref
         _log_cycle(log, k, t, sample, plant, tcp, rotation, cmd, operator, wrench, distances)
         if store is not None:
             recorder_events += store.update(t, controller._at_rest(), cmd.q_ref, controller.kin.position,
                                             controller.kin.rotation)
         contacts = 0
-        for _ in range(substeps):
-            # a hand's pull towards a goal follows the TCP position of this control cycle
-            wrench_now = operator.at(plant.time, tcp)
-            plant.set_wrench(wrench_now[:3], wrench_now[3:])
+        for sub in range(substeps):
+            # the push is evaluated at every plant step while it ramps (a hand's pull follows
+            # the TCP position of this control cycle); between ramps it is constant
+            if sub == 0 or operator.ramping:
+                wrench_now = operator.at(plant.time, tcp)
+                plant.set_wrench(wrench_now[:3], wrench_now[3:])
             contacts += plant.step().contacts > 0
         log.contacts[k] = contacts
         log.count = k + 1

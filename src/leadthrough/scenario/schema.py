@@ -162,8 +162,8 @@ def load_scenario(path: str | Path) -> Scenario:
     if not path.is_file():
         raise LeadThroughError(f"scenario file {str(path)!r} does not exist")
     try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise LeadThroughError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
     return scenario_from_dict(data, base_dir=path.parent, source=path)
 

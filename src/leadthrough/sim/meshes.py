@@ -10,15 +10,13 @@ import numpy as np
 
 from ..errors import RobotModelError
 
-_CACHE = Path(tempfile.gettempdir()) / "leadthrough-meshes"
-
-
 def mesh_to_obj(path: Path) -> Path:
-    """An OBJ copy of ``path`` (cached by content hash), readable by MuJoCo."""
+    """An OBJ copy of ``path`` (cached by content hash in the temp directory), readable by MuJoCo."""
     import coal
 
+    cache = Path(tempfile.gettempdir()) / "leadthrough-meshes"
     digest = hashlib.sha1(path.read_bytes()).hexdigest()[:16]
-    target = _CACHE / f"{path.stem}-{digest}.obj"
+    target = cache / f"{path.stem}-{digest}.obj"
     if target.exists():
         return target
     try:
@@ -30,8 +28,9 @@ def mesh_to_obj(path: Path) -> Path:
     for i in range(mesh.num_tris):
         tri = mesh.tri_indices(i)
         lines.append(f"f {tri[0] + 1} {tri[1] + 1} {tri[2] + 1}")
-    _CACHE.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_suffix(".tmp")
-    tmp.write_text("\n".join(lines) + "\n")
-    tmp.replace(target)
+    cache.mkdir(parents=True, exist_ok=True)
+    # a unique temporary name: parallel processes may convert the same mesh at once
+    with tempfile.NamedTemporaryFile("w", dir=cache, suffix=".tmp", delete=False) as fh:
+        fh.write("\n".join(lines) + "\n")
+    Path(fh.name).replace(target)
     return target

@@ -148,11 +148,14 @@ class Plant:
         self._noise = np.zeros((0, 3, n))
         self._noise_index = 0
         self._fromto = np.zeros(6)
+        # noise-free signals are read-only views of the simulator's state (no copies per step;
+        # a caller cannot move the robot by writing into a sample)
         noisy = self._noisy
+        ro = _checks.readonly_view
         self._sample = PlantSample(
-            q=np.zeros(n) if noisy else self._qpos_view, qd=np.zeros(n) if noisy else self._qvel_view,
-            tau=np.zeros(n) if noisy else self._tau_cmd, q_true=self._qpos_view,
-            qd_true=self._qvel_view, tau_ext_true=np.zeros(n))
+            q=np.zeros(n) if noisy else ro(self._qpos_view), qd=np.zeros(n) if noisy else ro(self._qvel_view),
+            tau=np.zeros(n) if noisy else ro(self._tau_cmd), q_true=ro(self._qpos_view),
+            qd_true=ro(self._qvel_view), tau_ext_true=np.zeros(n))
         self.reset(model.home)
 
     def _build_mujoco(self):
@@ -206,7 +209,6 @@ class Plant:
     # -- set-up ---------------------------------------------------------------------------------
     def _perturb_inertia(self, error: float) -> None:
         m = self.mj_model
-        self.mass_factors = np.ones(m.nbody)
         if error <= 0.0:
             return
         for body in range(1, m.nbody):
@@ -215,11 +217,12 @@ class Plant:
             factor = 1.0 + error * self._rng.uniform(-1.0, 1.0)
             m.body_mass[body] *= factor
             m.body_inertia[body] *= 1.0 + error * self._rng.uniform(-1.0, 1.0)
-            self.mass_factors[body] = factor
 
     def reset(self, q0: np.ndarray, qd0: np.ndarray | None = None) -> PlantSample:
         """Place the robot at ``q0`` [rad] (at rest), hold it there, clear the push."""
         q0 = _checks.vector("q0", q0, self.n)
+        if qd0 is not None:
+            qd0 = _checks.vector("qd0", qd0, self.n)
         m, d = self.mj_model, self.mj_data
         mujoco.mj_resetData(m, d)
         self._qpos_view[:] = q0

@@ -8,7 +8,6 @@ prints one line and exits with 2).
 from __future__ import annotations
 
 import argparse
-import tomllib
 from pathlib import Path
 
 from ..errors import LeadThroughError
@@ -52,31 +51,13 @@ def run_export(args) -> int:
     return 0
 
 
-def load_replay_scenario(path: str | Path):
-    """A scenario for replay: parsed like ``leadthrough run`` does, except that its ``[[store]]``
-    entries (teaching only) are left out, so scenarios with them load before and after the
-    runner knows the key."""
-    from ..scenario.schema import load_scenario, scenario_from_dict
-
-    path = Path(path)
-    if not path.is_file():
-        raise LeadThroughError(f"scenario file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise LeadThroughError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
-    if "store" not in data:
-        return load_scenario(path)
-    data.pop("store")
-    return scenario_from_dict(data, base_dir=path.parent, source=path)
-
-
 def replay_setup(program: Program, scenario_path: str | None):
     from ..robot.spec import bundled_robot_names
+    from ..scenario.schema import load_scenario
     from .replay import ReplaySetup
 
     if scenario_path is not None:
-        return ReplaySetup.from_scenario(load_replay_scenario(scenario_path))
+        return ReplaySetup.from_scenario(load_scenario(scenario_path))
     if program.robot.name not in bundled_robot_names():
         raise LeadThroughError(f"the program's robot {program.robot.name!r} is not a bundled robot: "
                                "give --scenario with its robot")

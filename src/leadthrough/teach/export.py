@@ -8,7 +8,8 @@ the references each rule follows).
 RAPID (ABB): one ``MODULE`` with, per waypoint, a ``jointtarget`` ``jt_<name>`` (axes in
 degrees; a 7th joint goes to ``eax_a``, YuMi's convention) and a ``robtarget`` ``rt_<name>``
 (position in mm, orientation as the quaternion q1..q4 = w, x, y, z, configuration
-[cf1, cf4, cf6, cfx] = quarter revolutions of joints 1, 4, 6 and 0, external axes 9E9), a
+[cf1, cf4, cf6, cfx] = quarter revolutions of joints 1, 4, 6 and 0, external axes as in the
+jointtarget: a 7th joint's angle in ``eax_a``, which on a 7-axis ABB arm fixes the arm angle), a
 ``speeddata`` ``sp_<name>`` per linear move ([v_tcp mm/s, v_ori deg/s, v_leax, v_reax]),
 ``zonedata`` ``zn_<name>`` where the zone is not a predefined ``zN``, and ``PROC main()`` with
 ``MoveJ``/``MoveL``. A joint move's speed fraction f becomes ``VelSet 100 f, ...`` before a
@@ -170,11 +171,12 @@ def to_rapid(program: Program, tool: str = RAPID_TOOL) -> str:
         robax, extax = rapid_joint_values(program, w)
         lines.append(f"    CONST jointtarget jt_{w.name} := [[{', '.join(robax)}], [{', '.join(extax)}]];")
     for w in program.waypoints:
+        _, extax = rapid_joint_values(program, w)
         trans = ", ".join(_num(v * 1e3, 4) for v in w.position)
         rot = ", ".join(_num(v, 9) for v in w.quaternion)
         conf = ", ".join(str(c) for c in confdata(w.q))
         lines.append(f"    CONST robtarget rt_{w.name} := [[{trans}], [{rot}], [{conf}], "
-                     f"[{', '.join([UNSET] * 6)}]];")
+                     f"[{', '.join(extax)}]];")
     for w in program.waypoints:
         if w.motion == "linear":
             values = [w.speed * 1e3, RAPID_ORIENTATION_SPEED, *RAPID_EXTERNAL_SPEEDS]

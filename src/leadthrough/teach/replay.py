@@ -58,11 +58,11 @@ from ..motion.references import ReferenceIntegrator
 from ..motion.safety_rows import SafetyConstraints
 from ..motion.task import fill_pose_task
 from ..robot.model import RobotModel
+from ..sim.distance_schedule import DistanceSchedule
 from ..sim.plant import Plant, PlantConfig
 from .program import Program, Waypoint
 
 REPLAY_FORMAT_VERSION = 1
-DISTANCE_EXACT_BELOW = 0.15  # [m] plant distances are re-measured whenever they could be below this
 LINK_SPEED_BOUND = 3.0  # [m/s] no point of the arm moves faster in replay (for that schedule)
 _EPS_LENGTH = 1e-9  # [m] a linear move shorter than this has no translation
 _EPS_ANGLE = 1e-9  # [rad]
@@ -415,7 +415,7 @@ class Replayer:
                 break
             fill_pose_task(kin, target, p_ref, R_ref, twist_ref, accel_ref)
             if safety is not None:
-                rows = safety.update(refs.q, refs.qd)
+                rows = safety.update(refs.q, refs.qd, kin)
                 A, b = rows.A, rows.b
             else:
                 A = b = None
@@ -576,7 +576,7 @@ class Replayer:
         if abs(ratio - substeps) > 1e-9 or substeps < 1:
             raise ConfigError("controller.rate_hz", cfg.rate_hz, f"must divide plant.rate_hz "
                               f"({setup.plant.rate_hz:g} Hz) into a whole number of steps")
-        distances = _DistanceSchedule(plant)
+        distances = DistanceSchedule(plant, LINK_SPEED_BOUND)
         tol_p, tol_a = rc.position_tolerance, math.radians(rc.orientation_tolerance_deg)
         hold_cycles = int(math.ceil(rc.settle_hold / self.dt - 1e-9))
         settle_cycles = int(math.ceil(rc.settle_max / self.dt))
@@ -710,27 +710,6 @@ def _law_at(law, duration: float, t: float) -> tuple[float, float, float]:
 
 def _finite(value: float) -> float | None:
     return float(value) if math.isfinite(value) else None
-
-
-class _DistanceSchedule:
-    """Exact plant distances whenever they could matter: an obstacle whose last distance d was
-    measured at t0 is re-measured once d - v_bound (t - t0) < 0.15 m."""
-
-    def __init__(self, plant: Plant):
-        self.plant = plant
-        k = len(plant.obstacles)
-        self.last = np.full(k, -np.inf)
-        self.when = np.zeros(k)
-
-    def measure(self, t: float) -> float:
-        if not self.plant.obstacles:
-            return math.nan
-        due = self.last - LINK_SPEED_BOUND * (t - self.when) < DISTANCE_EXACT_BELOW
-        if due.any():
-            d = self.plant.obstacle_distances(distmax=1.0)
-            self.last[due] = d[due]
-            self.when[due] = t
-        return float(self.last.min())
 
 
 class _RunStats:
