@@ -26,9 +26,9 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 # Measures only (no pass/fail); writes bench/results.json, bench/README.md, bench/profile.txt.
-# casadi (qpOASES) and osqp come from the `bench` extra, installed on first use.
+# casadi (qpOASES) comes from the `bench` extra, installed on first use.
 bench: $(STAMP)
-	$(PY) -c "import casadi, osqp" 2>/dev/null || $(PY) -m pip install --quiet -e ".[test,bench]"
+	$(PY) -c "import casadi" 2>/dev/null || $(PY) -m pip install --quiet -e ".[test,bench]"
 	$(PY) bench/run.py --out bench
 
 clean:
