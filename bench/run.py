@@ -2,13 +2,15 @@
 
     python bench/run.py --out bench            # the full run (make bench), ~6-10 min
     python bench/run.py --out /tmp/b --quick   # a smoke run, ~1-2 min
-    python -m bench.run --only cycle,qp        # a subset (cycle, profile, qp, sim, demo)
+    python -m bench.run --only cycle,qp        # a subset (cycle, profile, qp, sim, demo, formulations)
 
 1. cycle   -- LeadThroughController.step, Panda, three boxes, operator pushing (bench/cycle.py)
    profile -- cProfile of the same cycle (plain, and with compiled calls made visible)
 2. qp      -- QP shoot-out on the QPs of scenarios/exp1..4 (bench/qp_shootout.py)
 3. sim     -- real-time factor of Exp. 1 (bench/sim_speed.py)
 4. demo    -- wall time of ``leadthrough demo`` (bench/sim_speed.py)
+   formulations -- the two obstacle-row formulations compared (bench/formulations.py,
+               docs/obstacle-constraints.md section 8)
 
 No timing here is a pass/fail test: the numbers are compared with the issue's goals and
 written down, whatever they are. A stage that fails is recorded with its error, and the
@@ -40,7 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-STAGES = ("cycle", "profile", "qp", "sim", "demo")
+STAGES = ("cycle", "profile", "qp", "sim", "demo", "formulations")
 PACKAGES = ("leadthrough", "numpy", "scipy", "pin", "coal", "mujoco", "daqp", "proxsuite", "quadprog",
             "osqp", "casadi")
 
@@ -87,6 +89,15 @@ def machine_info() -> dict:
         "src_diff_sha1": src_state,  # identifies uncommitted src/ changes (diff + untracked files)
         "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"),
     }
+
+
+def python_reference_us() -> float:
+    """[us] best of 5 of ``sum(range(1000))``: how fast this machine runs Python right now.
+    On a shared VM it moves by tens of percent within minutes, taking every timing with it;
+    compare runs by it before comparing code."""
+    import timeit
+
+    return round(min(timeit.repeat("sum(range(1000))", number=2000, repeat=5)) / 2000 * 1e6, 2)
 
 
 def load_average() -> list[float]:
@@ -301,6 +312,16 @@ def stage_demo(args, model, results: dict) -> None:
     say(f"demo: exit {out.get('exit_code')} after {out.get('wall_s')} s")
 
 
+def stage_formulations(args, model, results: dict) -> None:
+    from bench import formulations
+
+    say("formulations: damper vs vertex rows (update cost, conservatism against (19), closed loop)")
+    with bar(formulations.total_work(args.quick), "formulations") as progress:
+        out = formulations.run(quick=args.quick, model=model, progress=progress.update)
+    results["formulations"] = out
+    say(f"formulations: done in {out['wall_s']} s")
+
+
 # -- report ----------------------------------------------------------------------------------
 
 def _fmt(x, unit="", digits=0):
@@ -444,15 +465,20 @@ def write_readme(results: dict, path: Path, command: str) -> None:
         if not demo.get("ok"):
             L += ["", "```", *demo.get("stderr_tail", []), "```"]
         L.append("")
+    if results.get("formulations"):
+        from bench import formulations
+
+        L += ["## Obstacle rows: damper vs vertex (docs/obstacle-constraints.md section 8)", "",
+              formulations.markdown(results["formulations"]), ""]
     L += ["## How to reproduce", "",
           "```sh",
           "make bench                                   # = python bench/run.py --out bench (~6-10 min)",
           ".venv/bin/python bench/run.py --out /tmp/b --quick   # smoke run (~1-2 min)",
           ".venv/bin/python bench/run.py --out /tmp/b --only cycle,profile --cycles 20000",
           "```", "",
-          "Stages: `cycle`, `profile`, `qp`, `sim`, `demo`. The QP recordings go to `<out>/qp_records/` "
-          "(git-ignored). casadi (qpOASES) and osqp come from the `bench` extra; without them those "
-          "solvers are reported as unavailable.", "",
+          "Stages: `cycle`, `profile`, `qp`, `sim`, `demo`, `formulations`. The QP recordings go to `<out>/qp_records/` "
+          "(git-ignored). casadi (qpOASES) comes from the `bench` extra (`make bench` installs it), osqp "
+          "from the `test` extra; a solver that is missing is reported as unavailable.", "",
           "Method notes: the cycle loop is kinematic (no physics; `bench/cycle.py`), so 10^5 cycles cost "
           "little more than the controller; wall-clock percentiles on a shared machine include preemption, "
           "so the thread CPU time of every call is recorded next to it. On a VM that clock still counts "
@@ -466,6 +492,8 @@ def write_readme(results: dict, path: Path, command: str) -> None:
                                         if m["src_modified"] else ""),
           f"- load average (1, 5, 15 min) at start {results['load_average_start']}, at end "
           f"{results['load_average_end']}",
+          f"- Python speed reference (`sum(range(1000))`, best of 5, lower is faster) at start "
+          f"{results.get('python_reference_us_start')} us, at end {results.get('python_reference_us_end')} us",
           "- share of both CPUs used by other processes / hypervisor steal, per stage: "
           + ", ".join(f"{k} {100 * v.get('other_processes_cpu_share', float('nan')):.0f} % / "
                       f"{100 * v.get('steal_share', float('nan')):.1f} %"
@@ -513,7 +541,8 @@ def main(argv=None) -> int:
                "mode": "quick" if args.quick else "full", "stages": args.stages,
                "settings": {k: getattr(args, k) for k in ("cycles", "profile_cycles", "qp_repeats", "qp_limit",
                                                           "qp_duration", "sim_runs", "demo_timeout")},
-               "machine": machine_info(), "load_average_start": load_average()}
+               "machine": machine_info(), "load_average_start": load_average(),
+               "python_reference_us_start": python_reference_us()}
     previous = out / "results.json"
     if args.merge and previous.is_file():
         old = json.loads(previous.read_text())
@@ -529,7 +558,7 @@ def main(argv=None) -> int:
 
     model = RobotModel.load("panda")
     functions = {"cycle": stage_cycle, "profile": stage_profile, "qp": stage_qp, "sim": stage_sim,
-                 "demo": stage_demo}
+                 "demo": stage_demo, "formulations": stage_formulations}
     failed = []
     for stage in STAGES:
         if stage not in args.stages:
@@ -547,6 +576,7 @@ def main(argv=None) -> int:
         results.setdefault("stage_seconds", {})[stage] = round(time.perf_counter() - t0, 1)
         results.setdefault("machine_usage", {})[stage] = machine_usage(counters, cpu_counters())
     results["load_average_end"] = load_average()
+    results["python_reference_us_end"] = python_reference_us()
     results["elapsed_s"] = round(time.perf_counter() - started, 1)
     (out / "results.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
     command = "make bench" if (out.resolve() == (ROOT / "bench").resolve() and not args.quick) else \

@@ -79,3 +79,12 @@ def test_the_estimate_follows_the_push(runs):
     for name in ("exp1", "exp2", "exp4"):
         assert runs[name]["wrench_error_rms"]["force"] <= 1.5
         assert runs[name]["wrench_error_rms"]["moment"] <= 0.3
+
+
+def test_hands_off_the_tcp_does_not_drift(cache, panda):
+    """60 s with the device held, no push and noisy q, qd, tau: the deadbands keep it still."""
+    m = run_scenario(load_scenario(SCENARIOS / "hands_off.toml"), cache=cache, model=panda).metrics
+    assert m["duration"] == 60.0 and m["status"] == "ok"
+    assert m["tcp_displacement_max"]["position"] < 1e-4
+    assert m["tcp_displacement_max"]["rotation_deg"] < 0.01
+    assert [e["to"] for e in m["events"] if e["kind"] == "state"] == ["stop"]

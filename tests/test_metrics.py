@@ -129,3 +129,18 @@ def test_written_metrics_validate_against_the_contract_schema(tmp_path, panda):
 @pytest.mark.skipif(not SHARED_SCHEMA.exists(), reason="the shared contract is not beside this checkout")
 def test_our_copy_of_the_schema_is_the_contract():
     assert json.loads(SHARED_SCHEMA.read_text()) == SCHEMA
+
+
+def test_displacement_max_is_the_largest_distance_and_angle_from_the_first_cycle():
+    def motion(log):
+        t = log.t
+        log.tcp_position[:] = [0.4, 0.1, 0.5]
+        log.tcp_position[:, 0] += 2e-5 * np.sin(3.0 * t)       # peak 2e-5 m at t = pi/6
+        angle = 1e-3 * t                                         # about an oblique axis, growing
+        axis = np.array([1.0, 2.0, 2.0]) / 3.0
+        R0 = pin.rpy.rpyToMatrix(0.3, -0.2, 1.0)
+        log.tcp_rotation[:] = [pin.exp3(a * axis) @ R0 for a in angle]
+    scenario, log = synthetic({"from": 0.5, "to": 1.5, "force": [0.0, 0.0, 0.0]}, motion=motion)
+    drift = metrics_of(scenario, log)["tcp_displacement_max"]
+    assert drift["position"] == pytest.approx(2e-5, rel=1e-6)
+    assert drift["rotation_deg"] == pytest.approx(math.degrees(1e-3 * log.t[-1]), rel=1e-5)

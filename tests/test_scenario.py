@@ -40,7 +40,8 @@ def test_the_contract_example_parses_with_its_values():
 @pytest.mark.parametrize("path", sorted((ROOT / "scenarios").glob("*.toml")), ids=lambda p: p.name)
 def test_every_bundled_scenario_parses(path):
     s = load_scenario(path)
-    assert s.duration > 0 and s.operator
+    assert s.duration > 0 and s.name == path.stem
+    assert bool(s.operator) == (s.name != "hands_off")  # the one bundled run nobody pushes
 
 
 def test_defaults_are_the_documented_ones():

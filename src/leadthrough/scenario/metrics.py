@@ -55,10 +55,27 @@ def compute_metrics(scenario: Scenario, log: RunLog, *, robot_label: str, q_min,
                      for i in range(len(scenario.operator))],
         "status": status,
         "events": events,
+        "tcp_displacement_max": displacement_max(log),
     }
     if extra:
         metrics.update(extra)
     return metrics
+
+
+def displacement_max(log: RunLog) -> dict:
+    """How far the true TCP got from where it was at the first cycle: ``position`` [m], the
+    largest |p_k - p_0|, and ``rotation_deg`` [deg], the largest angle of R_k R_0^T (the
+    hands-off drift of a run without a push)."""
+    k = log.count
+    if k == 0:
+        return {"position": 0.0, "rotation_deg": 0.0}
+    p = log.tcp_position[:k]
+    position = float(np.linalg.norm(p - p[0], axis=1).max())
+    R = log.tcp_rotation[:k]
+    # trace(R_k R_0^T) = sum of the element-wise product; angle = arccos((trace - 1) / 2)
+    trace = np.einsum("kij,ij->k", R, R[0])
+    angle = np.arccos(np.clip(0.5 * (trace - 1.0), -1.0, 1.0))
+    return {"position": position, "rotation_deg": float(np.degrees(angle.max()))}
 
 
 def segment_metrics(scenario: Scenario, log: RunLog, index: int, speed: np.ndarray,
