@@ -268,7 +268,6 @@ def stage_qp(args, model, results: dict) -> None:
     record_dir = Path(args.out) / "qp_records"
     say(f"qp: recording the QPs of {', '.join(qp_shootout.EXPERIMENTS)}"
         + (f" (first {args.qp_duration:g} s each)" if args.qp_duration else ""))
-    load0 = load_average()
     info = qp_shootout.record(record_dir, duration=args.qp_duration, model=model,
                               progress=lambda name: say(f"qp: recorded {name}"))
     streams = qp_shootout.load_streams(record_dir, limit=args.qp_limit)
@@ -278,8 +277,6 @@ def stage_qp(args, model, results: dict) -> None:
     with bar(total * passes, "qp replay") as b:
         out = qp_shootout.replay(streams, repeats=args.qp_repeats, isolated=True, progress=b.update)
     out["recordings"] = info
-    out["load_average_before"] = load0
-    out["load_average_after"] = load_average()
     results["qp"] = out
     d = out["solvers"].get(out["default_backend"], {})
     q = out["solvers"].get("qpoases")
@@ -292,10 +289,7 @@ def stage_sim(args, model, results: dict) -> None:
     from bench import sim_speed
 
     say(f"sim: Exp. 1, {args.sim_runs} run(s)")
-    load0 = load_average()
     out = sim_speed.exp1_speed(runs=args.sim_runs, model=model)
-    out["load_average_before"] = load0
-    out["load_average_after"] = load_average()
     results["sim"] = out
     say(f"sim: real-time factor {out['real_time_factor_median']}x (median of {args.sim_runs})")
 
@@ -304,10 +298,7 @@ def stage_demo(args, model, results: dict) -> None:
     from bench import sim_speed
 
     say("demo: leadthrough demo --out <tmp> (subprocess)")
-    load0 = load_average()
     out = sim_speed.demo_time(timeout=args.demo_timeout)
-    out["load_average_before"] = load0
-    out["load_average_after"] = load_average()
     results["demo"] = out
     say(f"demo: exit {out.get('exit_code')} after {out.get('wall_s')} s")
 
@@ -565,6 +556,7 @@ def main(argv=None) -> int:
             continue
         t0 = time.perf_counter()
         counters = cpu_counters()
+        load0 = load_average()
         try:
             functions[stage](args, model, results)
         except Exception as exc:  # noqa: BLE001 - record and go on with the other stages
@@ -573,6 +565,9 @@ def main(argv=None) -> int:
             results.setdefault(key, {})["error"] = f"{type(exc).__name__}: {exc}"
             results[key]["traceback"] = traceback.format_exc()
             say(f"{stage}: FAILED ({type(exc).__name__}: {exc})")
+        if isinstance(results.get(stage), dict):
+            results[stage]["load_average_before"] = load0
+            results[stage]["load_average_after"] = load_average()
         results.setdefault("stage_seconds", {})[stage] = round(time.perf_counter() - t0, 1)
         results.setdefault("machine_usage", {})[stage] = machine_usage(counters, cpu_counters())
     results["load_average_end"] = load_average()

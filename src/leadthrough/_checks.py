@@ -7,7 +7,7 @@ naming the field, the value and the allowed range.
 from __future__ import annotations
 
 import math
-from typing import Any, Iterable, Sequence
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
@@ -120,6 +120,18 @@ def frozen_array(arr: np.ndarray) -> np.ndarray:
     arr = np.array(arr, dtype=float, copy=True)
     arr.setflags(write=False)
     return arr
+
+
+def table_keys(where: str, table: Mapping[str, Any], allowed: Sequence[str],
+               required: Sequence[str] = ()) -> None:
+    """A table of a file holds only ``allowed`` keys and every ``required`` one; errors name
+    ``where.key``."""
+    for key in table:
+        if key not in allowed:
+            raise ConfigError(f"{where}.{key}", table[key], f"unknown key; allowed: {', '.join(allowed)}")
+    for key in required:
+        if key not in table:
+            raise ConfigError(f"{where}.{key}", None, "is required")
 
 
 def names(field: str, value: Any) -> tuple[str, ...]:

@@ -39,11 +39,13 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _checks
-from ..errors import ConfigError, DataError
+from .._files import read_toml
+from ..errors import ConfigError
 from ..robot.model import RobotModel
 
 FORMAT = "leadthrough-inertia"
 VERSION = 1
+_BODY_KEYS = ("joint", "mass", "com", "inertia")
 PARAMETERS_PER_BODY = 10
 
 
@@ -212,12 +214,7 @@ class InertialParameters:
             where = f"{source}: bodies[{i}]"
             if not isinstance(body, dict):
                 raise ConfigError(where, body, "must be a table")
-            for key in body:
-                if key not in ("joint", "mass", "com", "inertia"):
-                    raise ConfigError(f"{where}.{key}", body[key], "unknown key; allowed: joint, mass, com, inertia")
-            for key in ("joint", "mass", "com", "inertia"):
-                if key not in body:
-                    raise ConfigError(f"{where}.{key}", None, "is required")
+            _checks.table_keys(where, body, _BODY_KEYS, required=_BODY_KEYS)
             if not isinstance(body["joint"], str):
                 raise ConfigError(f"{where}.joint", body["joint"], "must be a joint name")
             mass = _checks.positive(f"{where}.mass", body["mass"])
@@ -243,15 +240,8 @@ class InertialParameters:
 
     @classmethod
     def load(cls, path: str | Path, model: RobotModel | None = None) -> "InertialParameters":
-        import tomllib
-
         path = Path(path)
-        if not path.is_file():
-            raise DataError(f"inertia file {str(path)!r} does not exist")
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise DataError(f"inertia file {str(path)!r} is not valid TOML: {exc}") from None
+        data = read_toml(path, "inertia")
         joints = tuple(model.joint_names) if model is not None else None
         return cls.from_toml_dict(data, source=path.name, joints=joints)
 

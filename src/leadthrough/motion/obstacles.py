@@ -201,10 +201,7 @@ def obstacle_from_dict(data: Mapping[str, Any], field: str = "obstacle") -> Obst
     """One ``[[obstacles]]`` table: exactly one of ``box``, ``vertices``, ``point``."""
     if not isinstance(data, Mapping):
         raise ConfigError(field, data, "must be a table with one of the keys box, vertices or point")
-    for key in data:
-        if key not in _KINDS:
-            raise ConfigError(f"{field}.{key}", data[key],
-                              "unknown key; allowed: box, vertices, point")
+    _checks.table_keys(field, data, _KINDS)
     given = [key for key in _KINDS if key in data]
     if len(given) != 1:
         raise ConfigError(field, dict(data), "must have exactly one of the keys box, vertices or point")
@@ -214,12 +211,7 @@ def obstacle_from_dict(data: Mapping[str, Any], field: str = "obstacle") -> Obst
     if key == "box":
         if not isinstance(value, Mapping):
             raise ConfigError(where, value, "must be a table { center = [x, y, z], size = [sx, sy, sz] }")
-        for sub in value:
-            if sub not in _BOX_KEYS:
-                raise ConfigError(f"{where}.{sub}", value[sub], "unknown key; allowed: center, size, rotation")
-        for sub in ("center", "size"):
-            if sub not in value:
-                raise ConfigError(f"{where}.{sub}", None, "is required")
+        _checks.table_keys(where, value, _BOX_KEYS, required=("center", "size"))
         return BoxObstacle(value["center"], value["size"], value.get("rotation"), field=where)
     if key == "vertices":
         return ConvexObstacle(value, field=where)

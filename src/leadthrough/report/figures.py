@@ -22,6 +22,15 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path, title: str) -> Path:
+    """Title, lay out, write (110 dpi) and close a figure; returns its path."""
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _state_band(ax, t: np.ndarray, state: np.ndarray) -> None:
     """The state machine's state over time, as labelled spans on top of an axis."""
     if t.size == 0:
@@ -67,11 +76,7 @@ def wrench_motion(log, path: Path, title: str, rotation: bool) -> Path:
         axes[2].set_ylabel("TCP position [m]")
         axes[2].legend(fontsize=7, ncol=3, loc="lower right")
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)
 
 
 def speed_norms(log, path: Path, v_max: float, w_max_deg: float, title: str) -> Path:
@@ -89,11 +94,7 @@ def speed_norms(log, path: Path, v_max: float, w_max_deg: float, title: str) -> 
     axes[1].set_xlabel("time [s]")
     for ax in axes:
         ax.legend(fontsize=7, loc="upper right")
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)
 
 
 def distances(log, path: Path, clearance: float, title: str) -> Path:
@@ -107,11 +108,7 @@ def distances(log, path: Path, clearance: float, title: str) -> Path:
     ax.set_ylabel("distance [m]")
     ax.set_xlabel("time [s]")
     ax.legend(fontsize=7)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)
 
 
 def timing_histogram(log, path: Path, title: str, block_names: tuple[str, ...]) -> Path:
@@ -129,8 +126,4 @@ def timing_histogram(log, path: Path, title: str, block_names: tuple[str, ...]) 
     ax.set_xlabel("time [us]")
     ax.set_ylabel("cycles")
     ax.legend(fontsize=7)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path, title)

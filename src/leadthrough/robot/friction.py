@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from .. import _checks
-from ..errors import ConfigError, DataError
+from .._files import read_toml
+from ..errors import ConfigError
 
 DEFAULT_VELOCITY_EPS = 0.01  # [rad/s] width of the linear zone of the static friction
 
@@ -105,13 +106,5 @@ class FrictionParameters:
 
     @classmethod
     def load(cls, path: str | Path, n: int | None = None) -> "FrictionParameters":
-        import tomllib
-
         path = Path(path)
-        if not path.is_file():
-            raise DataError(f"friction file {str(path)!r} does not exist")
-        try:
-            data = tomllib.loads(path.read_text())
-        except tomllib.TOMLDecodeError as exc:
-            raise DataError(f"friction file {str(path)!r} is not valid TOML: {exc}") from None
-        return cls.from_toml_dict(data, n, source=path.name)
+        return cls.from_toml_dict(read_toml(path, "friction"), n, source=path.name)

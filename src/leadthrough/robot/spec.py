@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from .. import _checks
+from .._files import read_toml
 from ..errors import ConfigError, RobotModelError, choices_text
 from .capsules import Capsule
 from .friction import FrictionParameters
@@ -39,6 +40,7 @@ from .sources import PACKAGE_PREFIX, example_robot_data_share
 
 DEFAULT_ACCELERATION_LIMIT = 10.0  # [rad/s^2] used when a robot file gives none
 
+_CAPSULE_KEYS = ("link", "a", "b", "radius")
 _KEYS = {"name", "urdf", "tcp", "locked_joints", "home", "armature", "acceleration_limits",
          "velocity_limits", "effort_limits", "friction", "capsules", "package_dirs"}
 
@@ -91,12 +93,7 @@ def bundled_robot(name: str) -> RobotSpec:
 
 def load_robot_file(path: str | Path) -> RobotSpec:
     path = Path(path)
-    if not path.is_file():
-        raise RobotModelError(f"robot file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as exc:
-        raise RobotModelError(f"robot file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "robot", RobotModelError)
     return robot_spec_from_dict(data, base_dir=path.parent, source=path.name)
 
 
@@ -135,12 +132,7 @@ def robot_spec_from_dict(data: dict[str, Any], base_dir: Path | None, source: st
         capsules = []
         for i, entry in enumerate(data["capsules"]):
             where = f"{source}: capsules[{i}]"
-            for key in entry:
-                if key not in ("link", "a", "b", "radius"):
-                    raise ConfigError(f"{where}.{key}", entry[key], "unknown key; allowed: link, a, b, radius")
-            for key in ("link", "a", "b", "radius"):
-                if key not in entry:
-                    raise ConfigError(f"{where}.{key}", None, "is required")
+            _checks.table_keys(where, entry, _CAPSULE_KEYS, required=_CAPSULE_KEYS)
             capsules.append(Capsule(entry["link"], entry["a"], entry["b"], entry["radius"]))
         capsules = tuple(capsules)
     package_dirs = tuple((base_dir / p) if base_dir else Path(p) for p in data.get("package_dirs", ()))

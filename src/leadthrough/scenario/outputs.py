@@ -6,8 +6,8 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
 
+from .._files import json_safe
 from ..controller import BLOCKS
 from ..report import figures
 from .runner import STATE_NAMES, STATUS_NAMES, RunResult
@@ -17,7 +17,7 @@ def write_run(result: RunResult, out: Path, with_figures: bool = True) -> list[P
     out.mkdir(parents=True, exist_ok=True)
     files = []
     metrics_path = out / "metrics.json"
-    metrics_path.write_text(json.dumps(_finite(result.metrics), indent=2) + "\n")
+    metrics_path.write_text(json.dumps(json_safe(result.metrics), indent=2) + "\n")
     files.append(metrics_path)
     log_path = out / "log.csv"
     result.log.write_csv(log_path, STATUS_NAMES, STATE_NAMES)
@@ -49,18 +49,3 @@ def run_figures(result: RunResult, out: Path) -> list[Path]:
                                        f"{name}: smallest robot-obstacle distance"))
     paths.append(figures.timing_histogram(log, out / "timing.png", f"{name}: control cycle time", BLOCKS))
     return paths
-
-
-def _finite(value):
-    """JSON has no NaN/inf: map them to null."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    return value

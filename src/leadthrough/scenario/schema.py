@@ -8,13 +8,13 @@ out-of-range values raise :class:`ConfigError` naming the dotted key.
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from .._files import read_toml
 from ..controller.config import ControllerConfig, OBSTACLE_FORMULATIONS, QP_BACKENDS
 from ..errors import ConfigError, LeadThroughError
 from .tables import Table
@@ -159,12 +159,7 @@ class Scenario:
 
 def load_scenario(path: str | Path) -> Scenario:
     path = Path(path)
-    if not path.is_file():
-        raise LeadThroughError(f"scenario file {str(path)!r} does not exist")
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise LeadThroughError(f"scenario file {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "scenario", LeadThroughError)
     return scenario_from_dict(data, base_dir=path.parent, source=path)
 
 

@@ -43,7 +43,6 @@ from __future__ import annotations
 import json
 import math
 import re
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
@@ -52,6 +51,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _checks
+from .._files import read_text, read_toml
 from ..errors import ConfigError, DataError
 from ..scenario.tables import Table
 
@@ -307,19 +307,13 @@ class Program:
     def load(cls, path: str | Path) -> "Program":
         """Read a program file (TOML; ``.json`` files are read as JSON)."""
         path = Path(path)
-        if not path.is_file():
-            raise DataError(f"program file {str(path)!r} does not exist")
-        text = path.read_text()
         if path.suffix.lower() == ".json":
             try:
-                data = json.loads(text)
+                data = json.loads(read_text(path, "program"))
             except json.JSONDecodeError as exc:
                 raise DataError(f"program file {str(path)!r} is not valid JSON: {exc}") from None
         else:
-            try:
-                data = tomllib.loads(text)
-            except tomllib.TOMLDecodeError as exc:
-                raise DataError(f"program file {str(path)!r} is not valid TOML: {exc}") from None
+            data = read_toml(path, "program")
         return cls.from_dict(data, source=str(path))
 
 

@@ -47,6 +47,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import _checks
+from .._files import json_safe
 from ..controller.config import ControllerConfig
 from ..errors import ConfigError, LeadThroughError
 from ..motion.distances import DistanceQuery
@@ -760,21 +761,5 @@ def write_report(report: dict, path: str | Path) -> Path:
     """Write replay.json (NaN/inf become null)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(_jsonable(report), indent=2) + "\n")
+    path.write_text(json.dumps(json_safe(report), indent=2) + "\n")
     return path
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {k: _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (float, np.floating)):
-        return float(value) if math.isfinite(value) else None
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, PathCheck):
-        return {k: _jsonable(v) for k, v in value.__dict__.items()}
-    return value
