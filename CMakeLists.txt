@@ -3,7 +3,7 @@
 # environment): every template the core uses is instantiated in its own translation units, so
 # nothing links libpinocchio and the allocation counter sees every allocation of step().
 cmake_minimum_required(VERSION 3.18...3.31)
-project(leadthrough_native LANGUAGES CXX)
+project(leadthrough_native LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -12,6 +12,9 @@ if(NOT CMAKE_BUILD_TYPE)
 endif()
 # -O2, no -march: the same instruction set (SSE2) as the Python wheels' Pinocchio
 set(CMAKE_CXX_FLAGS_RELEASE "-O2 -DNDEBUG")
+# DAQP's C files: the CPython extension flags its setup.py builds with (see cmake/daqp.cmake)
+set(CMAKE_C_FLAGS_RELEASE "-O3 -DNDEBUG -fwrapv")
+include(cmake/daqp.cmake)
 
 find_package(Python 3.11 COMPONENTS Interpreter Development.Module REQUIRED)
 execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
@@ -34,8 +37,11 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE
   src/native/observer.cpp
   src/native/guidance.cpp
   src/native/supervisor.cpp
-  src/native/alloc_counter.cpp)
-target_include_directories(_native SYSTEM PRIVATE ${PINOCCHIO_INCLUDE_DIR} ${EIGEN3_INCLUDE_DIR} ${BOOST_INCLUDE_DIR})
+  src/native/alloc_counter.cpp
+  # the QPs (26), (27) and their fallbacks, solved by DAQP's C code
+  src/native/qp.cpp src/native/motion_qp.cpp src/native/relaxed_qp.cpp src/native/braking_qp.cpp
+  src/native/redundancy_qp.cpp src/native/bind_qp.cpp ${DAQP_C_SOURCES})
+target_include_directories(_native SYSTEM PRIVATE ${DAQP_INCLUDE_DIR} ${PINOCCHIO_INCLUDE_DIR} ${EIGEN3_INCLUDE_DIR} ${BOOST_INCLUDE_DIR})
 # what pinocchio's CMake target would define (pinocchioTargets.cmake), minus template instantiation
 target_compile_definitions(_native PRIVATE
   BOOST_MPL_LIMIT_LIST_SIZE=30 BOOST_MPL_LIMIT_VECTOR_SIZE=30 BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS

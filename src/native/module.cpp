@@ -19,6 +19,8 @@ using namespace leadthrough;
 using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Out1 = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
 
+void bind_qp(nb::module_& m);  // bind_qp.cpp
+
 namespace {
 Out1 view(double* data, std::size_t size, nb::handle owner) { return Out1(data, {size}, owner); }
 template <class T> T& self_of(nb::handle h) { return nb::cast<T&>(h); }
@@ -27,6 +29,7 @@ template <class T> T& self_of(nb::handle h) { return nb::cast<T&>(h); }
 NB_MODULE(_native, m) {
   m.doc() = "The compiled real-time core of leadthrough (issue 15).";
 
+  bind_qp(m);
   m.def("allocations_counted", &allocations_counted,
         "Heap allocations made inside the native cycles (counting scopes) since the last reset.");
   m.def("reset_allocations_counted", &reset_allocations_counted);

@@ -86,13 +86,15 @@ class MotionStage:
             (default: ``config.joint_speed_share`` of the model's velocity limits, its
             acceleration limits).
         recorder: optional QPRecorder receiving every QP solved.
+        backend: "python" or "native" (the QPs built and solved in C++ with DAQP's C code,
+            when ``config.qp_backend`` is "daqp").
 
     Use: :meth:`reset` with the start state, then :meth:`step` every cycle with the task.
     """
 
     def __init__(self, model: RobotModel, dt: float, config: MotionConfig | None = None,
                  safety: SafetyConfig | None = None, obstacles: tuple[Obstacle, ...] = (), *,
-                 velocity_limits=None, acceleration_limits=None, recorder=None):
+                 velocity_limits=None, acceleration_limits=None, recorder=None, backend: str = "python"):
         self.model = model
         self.n = n = model.n
         self.dt = dt
@@ -112,10 +114,14 @@ class MotionStage:
                                          geometry=safety.geometry)
                        if obstacles else None)
         max_rows = self.safety.max_rows if self.safety else 0
-        self.qp = MotionQP(n, dt, config, max_obstacle_rows=max_rows, recorder=recorder)
-        self.relaxed = RelaxedMotionQP(n, TASK_ROWS + max_rows, config.qp_backend, recorder)
-        self.redundancy = RedundancyQP(n, dt, max_rows, config.qp_backend, recorder) if n > 6 else None
-        self.braking = BrakingQP(n, dt, max_rows, config.qp_backend, recorder)
+        qps = (MotionQP, RelaxedMotionQP, RedundancyQP, BrakingQP)
+        if backend == "native" and config.qp_backend == "daqp":  # built and solved in C++ (native_qp.py)
+            from .native_qp import native_qps
+            qps = native_qps()
+        self.qp = qps[0](n, dt, config, max_obstacle_rows=max_rows, recorder=recorder)
+        self.relaxed = qps[1](n, TASK_ROWS + max_rows, config.qp_backend, recorder)
+        self.redundancy = qps[2](n, dt, max_rows, config.qp_backend, recorder) if n > 6 else None
+        self.braking = qps[3](n, dt, max_rows, config.qp_backend, recorder)
         self.cap = AxisSpeedCap(self.bounds.q_min_inner, self.bounds.q_max_inner, self.qd_max, self.qdd_max, dt)
         self.references = ReferenceIntegrator(n, dt)
         self.result = MotionResult(u=np.zeros(n))

@@ -1,0 +1,68 @@
+// redundancy_qp.py: eq. (27) as corrected in design.md, with the pull to the rest posture.
+#include <limits>
+#include <utility>
+
+#include "motion_qps.hpp"
+
+namespace leadthrough {
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+}
+
+RedundancyQP::RedundancyQP(int n_, double dt, int max_obstacle_rows)
+    : n(n_), qp(n_, 6 + max_obstacle_rows), q_rest(n_, 0.0), solver_(n_, 6 + max_obstacle_rows),
+      sol_(n_, 6 + max_obstacle_rows), warm_(n_, 6 + max_obstacle_rows), pull_(n_, 0.0) {
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) qp.H[(std::size_t)i * n + j] = i == j ? dt : 0.0;
+}
+
+void RedundancyQP::set_rest_posture(const double* rest, double gain) {
+  has_rest = rest != nullptr;
+  if (has_rest) std::copy(rest, rest + n, q_rest.begin());
+  rest_gain = gain;
+}
+
+const QPSolution& RedundancyQP::solve(const double* J_next, const double* q, const double* qd, const double* u0,
+                                      const double* u_lower, const double* u_upper, const double* obstacle_A,
+                                      const double* obstacle_b, int m_obs) {
+  qp.set_rows(6 + m_obs);
+  for (int j = 0; j < n; ++j) qp.g[j] = qd[j];
+  if (rest_gain != 0.0 && has_rest) {
+    for (int j = 0; j < n; ++j) {
+      pull_[j] = q_rest[j] - q[j];
+      pull_[j] *= rest_gain;
+      qp.g[j] -= pull_[j];
+    }
+  }
+  for (int r = 0; r < 6; ++r) {
+    double* a = qp.a(r);
+    double ju0 = 0.0;
+    for (int j = 0; j < n; ++j) {
+      a[j] = J_next[(std::size_t)r * n + j];
+      ju0 += a[j] * u0[j];
+    }
+    qp.lower()[r] = ju0;
+    qp.upper()[r] = ju0;
+  }
+  for (int r = 0; r < m_obs; ++r) {
+    double* a = qp.a(6 + r);
+    for (int j = 0; j < n; ++j) a[j] = obstacle_A[(std::size_t)r * n + j];
+    qp.lower()[6 + r] = -kInf;
+    qp.upper()[6 + r] = obstacle_b[r];
+  }
+  for (int j = 0; j < n; ++j) {
+    qp.x_lower()[j] = u_lower[j];
+    qp.x_upper()[j] = u_upper[j];
+  }
+  solver_.solve(qp, has_warm_ ? &warm_ : nullptr, sol_);
+  if (sol_.ok()) {
+    std::swap(sol_, warm_);
+    has_warm_ = true;
+    return warm_;
+  }
+  has_warm_ = false;
+  return sol_;
+}
+
+}  // namespace leadthrough
