@@ -16,7 +16,7 @@ $(PY):
 # Editable install: Python source edits need no reinstall; the stamp re-runs pip when the
 # project's metadata or the compiled core (CMakeLists.txt, src/native/) changes. pip builds the
 # core with scikit-build-core in build/ (incremental: only changed files are recompiled).
-NATIVE_SOURCES := CMakeLists.txt $(wildcard src/native/*.cpp src/native/*.hpp)
+NATIVE_SOURCES := CMakeLists.txt $(wildcard cmake/*.cmake src/native/*.cpp src/native/*.hpp src/native/*.h)
 $(STAMP): pyproject.toml $(NATIVE_SOURCES) | $(PY)
 	$(PY) -m pip install --quiet -e ".[test,franka,egm,sim-robots,pendant,cluster]"
 	touch $(STAMP)

@@ -19,13 +19,13 @@ class KinematicLoop:
     """The controller's motion stage alone: admittance -> task -> stage (QPs, references)."""
 
     def __init__(self, model, q0, *, v_max=V_MAX, w_max=W_MAX, obstacles=(), formulation="damper",
-                 clearance=0.05, rest_gain=0.0, geometry=None):
+                 clearance=0.05, rest_gain=0.0, geometry=None, backend="python"):
         self.model = model
         config = MotionConfig(v_max=v_max, w_max=w_max, task_acceleration=2.5, task_angular_acceleration=12.0,
                               joint_margin=0.01, rest_gain=rest_gain)
         self.stage = MotionStage(model, DT, config, SafetyConfig(clearance=clearance, obstacle_rows=formulation,
                                                              link_geometry=geometry),
-                                 tuple(obstacles), velocity_limits=model.qd_max)
+                                 tuple(obstacles), velocity_limits=model.qd_max, backend=backend)
         self.stage.set_rest_posture(q0, rest_gain)
         self.stage.reset(q0)
         self.kin, self.ref = self.stage.kin, self.stage.references

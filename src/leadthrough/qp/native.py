@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from .. import _checks
 from ..errors import ConfigError
 from ..robot.native import load_native
 from .backends import DaqpBackend, QPBackend
@@ -36,8 +37,8 @@ class NativeQP(QP):
 
     def __init__(self, n_vars: int, max_rows: int = 0, core=None):
         if core is None:
-            super().__init__(n_vars, max_rows)  # validates n_vars and max_rows
-            core = load_native().QP(self._n, self._max_rows)
+            core = load_native().QP(_checks.integer("QP.n_vars", n_vars, minimum=1),
+                                    _checks.integer("QP.max_rows", max_rows, minimum=0))
         self.core = core
         n = self._n = core.n
         self._max_rows = core.max_rows

@@ -1,0 +1,280 @@
+"""The QPs of the native core (DAQP's C code, src/native/qp.cpp and motion_qp.cpp ... ) against
+the Python ones, their specification.
+
+* the DAQP backend: random feasible, infeasible, semidefinite and equality-constrained QPs
+  (hypothesis), cold and warm-started, and the QPs a scenario records, through
+  ``daqp.solve`` (Python package) and DAQP's C code called from C++: the same status and
+  iteration count, x and the multipliers within 1e-9 (docs/decisions.md, "QP solver of the
+  core": same DAQP version and settings; the C files are compiled by another GCC than the
+  wheel's, which leaves differences of ~1e-14);
+* the four motion-stage QPs: built from the same inputs the native QP data equals the Python
+  one, and the stage's result (status, u, the fallbacks) agrees, in lockstep over obstacle runs
+  and on infeasible problems (relaxed, braking, softened braking);
+* the recorder receives the same problems with either back end;
+* no heap allocation inside the native builds and solves.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import leadthrough._native as native
+from leadthrough.errors import ConfigError
+from leadthrough.io.qp_recording import QPRecorder, load_recorded
+from leadthrough.motion import MotionStatus
+from leadthrough.motion.braking_qp import BrakingQP
+from leadthrough.motion.native_qp import NativeBrakingQP, NativeMotionQP, NativeRelaxedMotionQP
+from leadthrough.motion.obstacles import BoxObstacle
+from leadthrough.qp import QP, QPStatus, make_backend
+from leadthrough.qp.native import NativeDaqpBackend, NativeQP
+from test_motion_stage import DT, KinematicLoop
+
+X_TOL = 1e-9
+
+
+# -- the DAQP backend --------------------------------------------------------------------------
+def random_qp(seed: int, n: int, m: int, kind: str) -> QP:
+    """A QP of ``kind``: "pd" (H positive definite), "semidefinite" (rank n - 1), "equality"
+    (two equality rows), "infeasible" (two rows that contradict each other)."""
+    rng = np.random.default_rng(seed)
+    M = rng.normal(size=(n, n))
+    H = M @ M.T + 1e-2 * np.eye(n)
+    if kind == "semidefinite":
+        v = rng.normal(size=(n, n - 1))
+        H = v @ v.T
+    A = rng.normal(size=(m, n))
+    x0 = rng.uniform(-1.0, 1.0, size=n)
+    lower = A @ x0 - rng.uniform(0.0, 1.0, size=m)
+    upper = A @ x0 + rng.uniform(0.0, 1.0, size=m)
+    if kind == "equality" and m >= 2:
+        lower[:2] = upper[:2] = A[:2] @ x0
+    if kind == "infeasible" and m >= 2:
+        A[1] = A[0]
+        lower[0], upper[0] = 1.0, 2.0
+        lower[1], upper[1] = -2.0, -1.0
+    return QP.from_arrays(H, rng.normal(size=n) * 3.0, A, lower, upper, np.full(n, -2.0), np.full(n, 2.0))
+
+
+def assert_same_solution(nat, py):
+    assert nat.status is py.status
+    if py.ok:
+        np.testing.assert_allclose(nat.x, py.x, atol=X_TOL, rtol=0.0)
+        np.testing.assert_allclose(nat.dual, py.dual, atol=X_TOL, rtol=X_TOL)
+        assert nat.objective == pytest.approx(py.objective, abs=X_TOL, rel=X_TOL)
+        assert nat.violation <= 1e-9  # verified, as the Python backend's answer
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 9), m=st.integers(0, 30),
+       kind=st.sampled_from(["pd", "semidefinite", "equality", "infeasible"]))
+def test_random_qps_agree_cold_and_warm(seed, n, m, kind):
+    py, nat = make_backend("daqp"), NativeDaqpBackend()
+    qp = random_qp(seed, n, m, kind)
+    a, b = py.solve(qp), nat.solve(qp)
+    assert_same_solution(b, a)
+    if kind == "infeasible" and m >= 2:
+        assert a.status is QPStatus.INFEASIBLE
+    # the next problem of a stream: g and the limits moved a little, warm-started from each one's answer
+    rng = np.random.default_rng(seed + 1)
+    qp.g += rng.normal(size=n) * 0.1
+    qp.upper += rng.uniform(0.0, 0.05, size=m)
+    assert_same_solution(nat.solve(qp, b), py.solve(qp, a))
+
+
+def test_nan_data_and_crossed_bounds_give_the_same_status():
+    py, nat = make_backend("daqp"), NativeDaqpBackend()
+    qp = random_qp(3, 4, 5, "pd")
+    qp.x_lower[1], qp.x_upper[1] = 1.0, -1.0
+    assert_same_solution(nat.solve(qp), py.solve(qp))
+    assert py.solve(qp).status is not QPStatus.OPTIMAL
+    qp = random_qp(4, 4, 5, "pd")
+    qp.g[2] = np.nan
+    a, b = py.solve(qp), nat.solve(qp)
+    assert a.status is b.status is QPStatus.NUMERICAL_ERROR
+
+
+def test_only_the_compiled_settings_are_accepted():
+    with pytest.raises(ConfigError, match=r"qp\.daqp\.primal_tol.*must be 1e-10 in the native core"):
+        NativeDaqpBackend(primal_tol=1e-6)
+    assert NativeDaqpBackend(feasibility_tol=1e-8).settings["feasibility_tol"] == 1e-8
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory, panda):
+    """The QPs of 1.5 s of Exp. 3 (the arm driven towards the box) with the Python back end."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    from leadthrough.scenario import load_scenario, run_scenario
+
+    scenario = load_scenario(Path(__file__).parents[1] / "scenarios" / "exp3.toml")
+    path = tmp_path_factory.mktemp("qp") / "exp3.npz"
+    recorder = QPRecorder(path)
+    run_scenario(replace(scenario, duration=1.5), recorder=recorder, model=panda)
+    recorder.save()
+    return load_recorded(path)
+
+
+def test_recorded_qps_agree(recorded):
+    """Every recorded QP through both backends, warm-started along its stream as the stage does."""
+    py, nat = make_backend("daqp"), NativeDaqpBackend()
+    warm: dict[str, tuple] = {}
+    tags = set()
+    for problem in recorded:
+        tags.add(problem.tag)
+        wp, wn = warm.get(problem.tag, (None, None)) if problem.tag in ("motion", "redundancy") else (None, None)
+        a, b = py.solve(problem.qp, wp), nat.solve(problem.qp, wn)
+        assert_same_solution(b, a)
+        assert a.status is problem.status  # the recording's own solve, repeated
+        warm[problem.tag] = (a if a.ok else None, b if b.ok else None)
+    assert {"motion", "redundancy"} <= tags and len(recorded) > 700
+
+
+def test_native_qp_is_a_view_of_the_cpp_storage():
+    qp = NativeQP(3, 4)
+    qp.set_rows(2)
+    assert qp.core.m == 2 and qp.A.shape == (2, 3) and qp.bounds_and_rows_lower.shape == (5,)
+    qp.H[:] = np.eye(3)
+    qp.upper[:] = 1.0
+    assert np.array_equal(qp.core.view_H(), np.eye(3)) and np.all(qp.core.view_bu()[3:5] == 1.0)
+    assert np.all(np.isneginf(qp.x_lower)) and np.all(qp.A == 0.0)
+    with pytest.raises(ConfigError, match=r"QP\.m"):
+        qp.set_rows(5)
+
+
+# -- the motion stage's QPs --------------------------------------------------------------------
+def assert_same_qp(nat: QP, py: QP, tol=1e-12):
+    assert (nat.n, nat.m) == (py.n, py.m)
+    for name in ("H", "g", "A", "bounds_and_rows_lower", "bounds_and_rows_upper"):
+        np.testing.assert_allclose(getattr(nat, name), getattr(py, name), atol=tol, rtol=tol, err_msg=name)
+
+
+def lockstep(panda, pushes, axis, **kwargs):
+    """A Python and a native KinematicLoop driven alike; checks every cycle's QPs and result."""
+    loops = [KinematicLoop(panda, panda.home, backend=b, **kwargs) for b in ("python", "native")]
+    assert isinstance(loops[1].stage.qp, NativeMotionQP)
+    for lp in loops:
+        lp.start(axis, rotational=False)
+    statuses = []
+    for push in pushes:
+        py, nat = (lp.step(push) for lp in loops)
+        assert nat.status == py.status and nat.redundancy_ok == py.redundancy_ok
+        assert_same_qp(loops[1].stage.qp.qp, loops[0].stage.qp.qp, tol=1e-9)
+        np.testing.assert_allclose(nat.u, py.u, atol=X_TOL / DT, rtol=0.0)
+        assert nat.task_acceleration == pytest.approx(py.task_acceleration, abs=X_TOL / DT)
+        np.testing.assert_allclose(loops[1].ref.q, loops[0].ref.q, atol=X_TOL, rtol=0.0)
+        statuses.append(py.status)
+    return loops, statuses
+
+
+def test_lockstep_through_a_box_agrees(panda):
+    """Down into a table under the tool (its rows become active), then up and along."""
+    tcp = panda.tcp_pose(panda.home).position
+    box = BoxObstacle(center=tcp + [0.0, 0.0, -0.25], size=[0.4, 0.4, 0.1])
+    loops, _ = lockstep(panda, [-30.0] * 500 + [0.0] * 50, 2, obstacles=[box], rest_gain=0.5)
+    assert loops[0].min_distance < 0.06
+
+
+def test_lockstep_beside_the_elbow_agrees(panda):
+    box = BoxObstacle(center=[0.22, -0.21, 0.64], size=[0.2, 0.1, 0.3])
+    lockstep(panda, [6.0] * 300, 0, obstacles=[box], formulation="vertex")
+
+
+def stage_pair(panda):
+    loops = [KinematicLoop(panda, panda.home, backend=b) for b in ("python", "native")]
+    for lp in loops:
+        lp.start(0, rotational=False)
+        for _ in range(30):
+            lp.step(15.0)
+        lp.target.error[3:] = 0.2  # a large orientation error to correct now
+    return loops
+
+
+@pytest.mark.parametrize("bounds, expected", [((-1e-3, 1e-3), MotionStatus.RELAXED),
+                                              ((1.0, -1.0), MotionStatus.BRAKING)])
+def test_the_fallbacks_agree(panda, bounds, expected):
+    loops = stage_pair(panda)
+    lo, hi = np.full(panda.n, bounds[0]), np.full(panda.n, bounds[1])
+    py, nat = (lp.stage.solve(lo, hi, lp.target, None, None) for lp in loops)
+    assert py.status is nat.status is expected
+    np.testing.assert_allclose(nat.u, py.u, atol=X_TOL / DT, rtol=0.0)
+    assert nat.slack == pytest.approx(py.slack, abs=X_TOL)
+    assert_same_qp(loops[1].stage.relaxed.qp, loops[0].stage.relaxed.qp)
+
+
+def test_relaxed_qp_takes_a_python_strict_qp(panda):
+    """The native relaxed QP solves a strict QP that is not native storage (copied in)."""
+    loops = stage_pair(panda)
+    stage = loops[0].stage
+    lo, hi = np.full(panda.n, -1e-3), np.full(panda.n, 1e-3)
+    strict = stage.qp.build(stage.kin, stage.references.qd, lo, hi, loops[0].target, None, None, np.inf)
+    relaxed = NativeRelaxedMotionQP(panda.n, strict.max_rows)
+    a, b = stage.relaxed.solve(strict), relaxed.solve(strict)
+    assert_same_solution(b, a)
+    assert a.ok and relaxed.slack(b) == pytest.approx(stage.relaxed.slack(a), abs=X_TOL)
+
+
+@settings(max_examples=150, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), m=st.integers(0, 4), reach=st.floats(1.0, 300.0))
+def test_braking_agrees_with_hard_and_softened_rows(seed, m, reach):
+    """Rows a bounded u can keep (hard solve) or not (softened), from random data."""
+    rng = np.random.default_rng(seed)
+    n = 3
+    qd = rng.normal(size=n) * 0.05
+    lo, hi = np.full(n, -10.0), np.full(n, 10.0)
+    A = rng.normal(size=(m, n))
+    b = -rng.uniform(0.0, reach, size=m)
+    outs = []
+    for cls in (BrakingQP, NativeBrakingQP):
+        out = np.zeros(n)
+        cls(n, DT, max_obstacle_rows=4, backend="daqp").solve(qd, lo, hi, A if m else None, b if m else None, out)
+        outs.append(out)
+    np.testing.assert_allclose(outs[1], outs[0], atol=X_TOL, rtol=0.0)
+
+
+def test_the_recorder_gets_the_same_problems(panda, tmp_path):
+    recs = []
+    for backend in ("python", "native"):
+        rec = QPRecorder(tmp_path / f"{backend}.npz")
+        loop = KinematicLoop(panda, panda.home, backend=backend)
+        loop.stage = type(loop.stage)(panda, DT, loop.stage.config, loop.stage.safety_config,
+                                      velocity_limits=panda.qd_max, recorder=rec, backend=backend)
+        loop.stage.reset(panda.home)
+        loop.kin, loop.ref = loop.stage.kin, loop.stage.references
+        loop.start(0, rotational=False)
+        for _ in range(20):
+            loop.step(15.0)
+        loop.target.error[3:] = 0.2
+        for bounds in ((-1e-3, 1e-3), (1.0, -1.0)):
+            loop.stage.solve(np.full(panda.n, bounds[0]), np.full(panda.n, bounds[1]), loop.target, None, None)
+        rec.save()
+        recs.append(load_recorded(rec.path))
+    py, nat = recs
+    assert [p.tag for p in nat] == [p.tag for p in py]
+    assert {"motion", "redundancy", "relaxed", "relaxed_tracking", "brake"} <= {p.tag for p in py}
+    for a, b in zip(py, nat):
+        assert_same_qp(b.qp, a.qp, tol=1e-9)
+        assert b.status is a.status and b.cycle == a.cycle
+        if a.status is QPStatus.OPTIMAL:
+            np.testing.assert_allclose(b.x, a.x, atol=X_TOL / DT, rtol=0.0)
+
+
+def test_native_builds_and_solves_allocate_nothing(panda):
+    tcp = panda.tcp_pose(panda.home).position
+    box = BoxObstacle(center=tcp + [0.0, 0.0, -0.25], size=[0.4, 0.4, 0.1])
+    loop = KinematicLoop(panda, panda.home, obstacles=[box], backend="native", rest_gain=0.5)
+    loop.start(2, rotational=False)
+    loop.step(-30.0)  # first calls (lazy set-up outside the cycle, if any)
+    native.reset_allocations_counted()
+    for _ in range(300):
+        loop.step(-30.0)
+    loop.target.error[3:] = 0.2
+    for bounds in ((-1e-3, 1e-3), (1.0, -1.0)):  # relaxed and braking
+        loop.stage.solve(np.full(panda.n, bounds[0]), np.full(panda.n, bounds[1]), loop.target, None, None)
+    assert native.allocations_counted() == 0
+    # the counter does see allocations (the DAQP arena's fallback is the C library's malloc)
+    native._allocate_while_counting(2)
+    assert native.allocations_counted() >= 4
