@@ -19,6 +19,16 @@ Solvers:
   except that the answer is not verified, so that the raw answer's violation is measured
   (the controller verifies: an answer over the backend's ``feasibility_tol`` becomes
   NUMERICAL_ERROR and is re-solved cold; the count of such answers is reported).
+* ``daqp_core``: the core's DAQP (DAQP's C code compiled into ``leadthrough._native``,
+  :class:`leadthrough.qp.native.NativeDaqpBackend`, ``verify=False``): the same settings and
+  warm-start rule as ``daqp``; its ``solve`` time is the daqp_quadprog call timed in C++.
+* ``proxqp_cpp``: ProxQP dense from the proxsuite wheel's headers, called from C++
+  (``bench/native``, the ``proxqp`` backend's settings, split of the rows and warm start);
+  ``solve`` = init + solve timed in C++.
+* ``qpoases_cpp``: qpOASES 3.2 (``cmeel-qpoases``) ``SQProblem`` called from C++ the way
+  CasADi runs it (init, then hotstart per stream and size; qpOASES' default options;
+  nWSR 5 (n + m)); ``solve`` = the init/hotstart call timed in C++. A failed call is repeated
+  once on a fresh object.
 * ``qpoases``: qpOASES through CasADi's ``conic`` interface (plugin "qpoases", dense,
   CasADi's qpOASES defaults, ``printLevel = "none"``, ``error_on_fail = False``), one conic
   Function per (stream, n, m): after its first call CasADi hot-starts qpOASES from the
@@ -51,8 +61,8 @@ from pathlib import Path
 import numpy as np
 
 from leadthrough.io.qp_recording import QPRecorder, load_recorded
-from leadthrough.qp import (DEFAULT_BACKEND, BackendUnavailableError, QPStatus, constraint_violation,
-                            make_backend)
+from leadthrough.qp import (DEFAULT_BACKEND, BackendUnavailableError, QPBackend, QPStatus,
+                            constraint_violation, make_backend)
 from leadthrough.robot import RobotModel
 from leadthrough.scenario import load_scenario, run_scenario
 
@@ -205,9 +215,9 @@ class _DaqpInternal:
 
 
 class _PackageSolver:
-    def __init__(self, name: str):
+    def __init__(self, name: str, backend=None):
         self.name = name
-        self.backend = make_backend(name, verify=False)
+        self.backend = make_backend(name, verify=False) if backend is None else backend
         self.daqp = _DaqpInternal(self.backend) if name == "daqp" else None
         self.warm = None
 
@@ -239,6 +249,86 @@ class _QpoasesSolver:
         return x, good, st, ct, st, it, raw
 
 
+class ProxqpCpp(QPBackend):
+    """ProxQP dense called from C++ (bench/native), the ``proxqp`` backend's data layout,
+    settings and warm start; ``solve_time`` = ``init`` + ``solve`` timed in C++."""
+
+    name = "proxqp"
+    package = "proxsuite"
+    _SETTINGS = {"feasibility_tol": (1e-8, lambda f, v: v)}
+
+    def __init__(self, module, **settings):
+        super().__init__(**settings)
+        self._module = module
+        self._solvers: dict = {}
+
+    def _solve(self, qp, warm_start):
+        if self._bad_data(qp):
+            return self._failure(qp, QPStatus.NUMERICAL_ERROR, 0.0, "nan or inf in the QP data")
+        n, m = qp.n, qp.m
+        lower, upper, A = qp.lower, qp.upper, qp.A
+        eq = lower == upper
+        ineq = ~eq
+        n_eq = int(np.count_nonzero(eq))
+        n_in = m - n_eq + n
+        Ae, be = (np.ascontiguousarray(A[eq]), lower[eq].copy()) if n_eq else (None, None)
+        C = np.concatenate((A[ineq], np.eye(n)))
+        lo = np.concatenate((lower[ineq], qp.x_lower))
+        up = np.concatenate((upper[ineq], qp.x_upper))
+        x0 = y0 = z0 = None
+        if warm_start is not None:
+            rows = warm_start.dual[n:]
+            x0 = np.ascontiguousarray(warm_start.x)
+            y0 = rows[eq].copy() if n_eq else np.zeros(0)
+            z0 = np.concatenate((rows[ineq], warm_start.dual[:n]))
+        solver = self._solvers.get((n, n_eq, n_in))
+        if solver is None:
+            solver = self._solvers[(n, n_eq, n_in)] = self._module.ProxqpDense(n, n_eq, n_in)
+        x, y, z, status, iters, seconds = solver.solve(np.ascontiguousarray(qp.H), qp.g, Ae, be, C, lo, up,
+                                                       x0, y0, z0)
+        dual = np.empty(n + m)
+        dual[:n] = z[n_in - n:]
+        rows = dual[n:]
+        rows[ineq] = z[:n_in - n]
+        if n_eq:
+            rows[eq] = y
+        status = {0: QPStatus.OPTIMAL, 1: QPStatus.ITERATION_LIMIT, 2: QPStatus.INFEASIBLE,
+                  3: QPStatus.INFEASIBLE, 4: QPStatus.UNBOUNDED}.get(status, QPStatus.NUMERICAL_ERROR)
+        return self._finish(qp, x, status, qp.objective(x), iters, seconds, dual, status.value)
+
+
+class _QpoasesCppSolver:
+    """qpOASES from C++ (bench/native): one SQProblem per (stream, n, m), hot-started."""
+
+    name = "qpoases_cpp"
+
+    def __init__(self, module):
+        self._module = module
+        self._objects: dict = {}
+
+    def reset(self) -> None:
+        self._objects.clear()
+
+    def solve(self, key, qp, use_warm: bool):
+        full_key = (key, qp.n, qp.m)
+        solve_time = call_time = 0.0
+        iterations = 0
+        for attempt in range(2):
+            obj = self._objects.get(full_key)
+            if obj is None:
+                obj = self._objects[full_key] = self._module.Qpoases(qp.n, qp.m)
+            t0 = time.perf_counter()
+            x, ok, rv, nwsr, seconds = obj.solve(np.ascontiguousarray(qp.H), qp.g, np.ascontiguousarray(qp.A),
+                                                 qp.bounds_and_rows_lower, qp.bounds_and_rows_upper)
+            call_time += time.perf_counter() - t0
+            solve_time += seconds
+            iterations += nwsr
+            if ok:
+                return x, True, solve_time, call_time, solve_time, iterations, "SUCCESSFUL_RETURN"
+            self._objects.pop(full_key, None)  # the C++ side made a fresh object; cold init next
+        return None, False, solve_time, call_time, solve_time, iterations, f"returnValue {rv}"
+
+
 def make_solvers() -> tuple[dict, dict]:
     """({name: solver factory}, {name: reason unavailable})."""
     solvers, missing = {}, {}
@@ -248,6 +338,21 @@ def make_solvers() -> tuple[dict, dict]:
             solvers[name] = (lambda name=name: _PackageSolver(name))
         except BackendUnavailableError as exc:
             missing[name] = str(exc)
+    try:
+        from leadthrough.qp.native import NativeDaqpBackend
+
+        NativeDaqpBackend(verify=False)
+        solvers["daqp_core"] = lambda: _PackageSolver("daqp_core", NativeDaqpBackend(verify=False))
+    except Exception as exc:  # noqa: BLE001  (the core not built)
+        missing["daqp_core"] = f"{type(exc).__name__}: {exc}"
+    try:
+        from bench import native_solvers
+
+        module = native_solvers.load()
+        solvers["proxqp_cpp"] = lambda: _PackageSolver("proxqp_cpp", ProxqpCpp(module, verify=False))
+        solvers["qpoases_cpp"] = lambda: _QpoasesCppSolver(module)
+    except Exception as exc:  # noqa: BLE001  (bench extra or compiler missing)
+        missing["proxqp_cpp"] = missing["qpoases_cpp"] = f"{type(exc).__name__}: {exc}"
     try:
         QpoasesCasadi()
         solvers["qpoases"] = _QpoasesSolver
@@ -396,6 +501,28 @@ def replay(streams: dict, repeats: int = 2, isolated: bool = True, progress=None
             "met_solver_call": bool(accurate and speed.get("solve_median", 0) >= 5 and speed.get("solve_p99", 0) >= 5),
             "met_internal": bool(accurate and speed.get("internal_median", 0) >= 5
                                  and speed.get("internal_p99", 0) >= 5),
+        }
+    core = result["solvers"].get("daqp_core")
+    if core is not None:
+        speed = {}
+        for other in ("qpoases_cpp", "qpoases", "proxqp_cpp", "daqp"):
+            o = result["solvers"].get(other)
+            if o is None:
+                continue
+            for prefix in ("solve_", "isolated_solve_"):
+                for stat in ("median", "p99"):
+                    a, b = core.get(f"{prefix}{stat}_us"), o.get(f"{prefix}{stat}_us")
+                    if a and b:
+                        speed[f"{other}.{prefix}{stat}"] = _r(b / a)
+        result["speedup_core_vs"] = speed
+        ref = "qpoases_cpp" if "qpoases_cpp" in result["solvers"] else "qpoases"
+        accurate = core["violation_max"] <= FEASIBLE and core["failed"] == 0
+        result["goal_core"] = {
+            "text": f"the core's DAQP library call >= 5x faster than qpOASES ({ref}) at median and p99, "
+                    "violation <= 1e-9, no failure",
+            "against": ref, "violation_max": core["violation_max"], "failed": core["failed"],
+            "met": bool(accurate and speed.get(f"{ref}.solve_median", 0) >= 5
+                        and speed.get(f"{ref}.solve_p99", 0) >= 5),
         }
     return result
 
