@@ -443,6 +443,12 @@ def write_readme(results: dict, path: Path, command: str) -> None:
         L.append(f"| 2 | {q['default_backend']} largest violation, failures ({q['problems']:,} QPs) | "
                  f"{g['violation_max']:.1e}, {g['failed']} | <= 1e-9, 0 | "
                  f"{_ok(g['violation_max'] <= 1e-9 and g['failed'] == 0)} |")
+    if q.get("goal_core"):
+        gc, sc = q["goal_core"], q["speedup_core_vs"]
+        ref = gc["against"]
+        L.append(f"| 2 | **core** DAQP (C, timed in C++) vs qpOASES (`{ref}`), library call: speed-up median / p99 | "
+                 f"{sc.get(ref + '.solve_median')}x / {sc.get(ref + '.solve_p99')}x | >= 5x / >= 5x | "
+                 f"{_ok(gc['met'])} (largest violation {gc['violation_max']:.1e}, {gc['failed']} failed) |")
     elif q.get("error"):
         L.append(f"| 2 | QP shoot-out | failed: {q['error']} | | |")
     sim = results.get("sim", {})
@@ -506,7 +512,8 @@ def write_readme(results: dict, path: Path, command: str) -> None:
               f"{q['repeats_interleaved']} interleaved pass(es) (every problem to every solver in turn: caches "
               "as cold as in the controller) and one isolated pass (one solver at a time: hot caches). "
               "Times in us, median / p99 over the problems. *call* = the whole Python call; *solver* = the "
-              "library call (qpOASES: CasADi's `t_wall_solver`); *C* = the solver's own timer. Violation = "
+              "library call (qpOASES: CasADi's `t_wall_solver`; `daqp_core`, `proxqp_cpp`, `qpoases_cpp`: timed in C++ "
+              "around the library call); *C* = the solver's own timer. Violation = "
               f"largest bound/row violation; gap = objective minus the most accurate solver's "
               f"(`{q['reference_solver']}`: no failure, smallest violation), relative to max(1, |objective|).",
               "",
