@@ -272,9 +272,18 @@ def test_native_builds_and_solves_allocate_nothing(panda):
     for _ in range(300):
         loop.step(-30.0)
     loop.target.error[3:] = 0.2
-    for bounds in ((-1e-3, 1e-3), (1.0, -1.0)):  # relaxed and braking
-        loop.stage.solve(np.full(panda.n, bounds[0]), np.full(panda.n, bounds[1]), loop.target, None, None)
+    stage = loop.stage
+    rows = stage.safety.update(stage.references.q, stage.references.qd, stage.kin)
+    assert rows.A.shape[0] > 0
+    statuses = []
+    for obstacle_rows in ((None, None), (rows.A, rows.b), (rows.A, rows.b - 1e3)):
+        for bounds in ((-1e-3, 1e-3), (1.0, -1.0)):  # relaxed and braking (with rows: hard, then softened)
+            result = stage.solve(np.full(panda.n, bounds[0]), np.full(panda.n, bounds[1]), loop.target,
+                                 *obstacle_rows)
+            statuses.append(result.status)
     assert native.allocations_counted() == 0
+    assert MotionStatus.RELAXED in statuses and MotionStatus.BRAKING in statuses
+    assert stage.braking._core.attempts == 2  # the softened braking QP ran (the largest problem)
     # the counter does see allocations (the DAQP arena's fallback is the C library's malloc)
     native._allocate_while_counting(2)
     assert native.allocations_counted() >= 4

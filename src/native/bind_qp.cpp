@@ -4,6 +4,7 @@
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/optional.h>
 
+#include <algorithm>
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -56,14 +57,19 @@ int obstacle_rows(const Rows& A, const Limits& b, int n, int max_rows) {
 const double* data_or_null(const Rows& a) { return a.has_value() ? a->data() : nullptr; }
 const double* data_or_null(const Limits& a) { return a.has_value() ? a->data() : nullptr; }
 
+// a numpy array owning a copy of data[0:n] (outside the counted cycle: the adapters' results)
+Out1 copied(const double* data, std::size_t n) {
+  double* out = new double[n];
+  std::copy(data, data + n, out);
+  nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  return Out1(out, {n}, owner);
+}
+
 // (x, dual, status, objective, iterations, solve_time, violation or None, raw_status): copies
 nb::tuple fields(const QPSolution& s) {
-  Out1 x = nb::cast<Out1>(nb::module_::import_("numpy").attr("array")(
-      Out1(const_cast<double*>(s.x.data()), {s.x.size()}, nb::handle())));
-  Out1 dual = nb::cast<Out1>(nb::module_::import_("numpy").attr("array")(
-      Out1(const_cast<double*>(s.dual.data()), {(std::size_t)(s.n + s.m)}, nb::handle())));
   nb::object violation = s.verified ? nb::object(nb::float_(s.violation)) : nb::none();
-  return nb::make_tuple(x, dual, (int)s.status, s.objective, s.iterations, s.solve_time, violation, s.raw_status);
+  return nb::make_tuple(copied(s.x.data(), s.x.size()), copied(s.dual.data(), (std::size_t)(s.n + s.m)),
+                        (int)s.status, s.objective, s.iterations, s.solve_time, violation, s.raw_status);
 }
 
 void check_qp(const QP& qp, int n, int max_rows, const char* who) {
