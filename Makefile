@@ -35,9 +35,10 @@ test: $(STAMP) $(CHROMIUM)
 	LEADTHROUGH_BROWSER_TESTS=required LEADTHROUGH_RAY_TESTS=required $(PY) -m pytest
 
 # Measures only (no pass/fail); writes bench/results.json, bench/README.md, bench/profile.txt.
-# casadi (qpOASES) comes from the `bench` extra, installed on first use.
+# casadi (qpOASES) and what bench/native builds with come from the `bench` extra, installed on first use.
 bench: $(STAMP)
-	$(PY) -c "import casadi" 2>/dev/null || $(PY) -m pip install --quiet -e ".[test,bench]"
+	$(PY) -c "import casadi, nanobind, importlib.metadata as m; m.version('cmeel-qpoases')" 2>/dev/null \
+		|| $(PY) -m pip install --quiet -e ".[test,bench]"
 	$(PY) bench/run.py --out bench
 
 clean:
