@@ -297,6 +297,10 @@ def stage_qp(args, model, results: dict) -> None:
     if q:
         say(f"qp: daqp call {d.get('call_median_us')} us vs qpOASES {q.get('call_median_us')} us (median); "
             f"solver {d.get('solve_median_us')} vs {q.get('solve_median_us')} us")
+    c, qc = out["solvers"].get("daqp_core"), out["solvers"].get("qpoases_cpp")
+    if c and qc:
+        say(f"qp: core DAQP {c.get('solve_median_us')} / {c.get('solve_p99_us')} us vs qpOASES (C++) "
+            f"{qc.get('solve_median_us')} / {qc.get('solve_p99_us')} us (library call, median / p99)")
 
 
 def stage_sim(args, model, results: dict) -> None:
