@@ -28,12 +28,22 @@ find_path(EIGEN3_INCLUDE_DIR Eigen/Core PATHS ${CMEEL_INCLUDE_DIRS} PATH_SUFFIXE
 find_path(BOOST_INCLUDE_DIR boost/variant.hpp PATHS ${CMEEL_INCLUDE_DIRS} NO_DEFAULT_PATH REQUIRED)
 message(STATUS "pinocchio headers: ${PINOCCHIO_INCLUDE_DIR}; Eigen: ${EIGEN3_INCLUDE_DIR}")
 
+# coal is linked (the obstacle rows' distances): libcoal and its CMake config from the coal wheel
+# of the build environment (cmeel.prefix/lib); at run time the module finds the runtime
+# environment's libcoal beside it (site-packages/cmeel.prefix/lib, the RPATH below). pyproject
+# pins coal to one minor version in both (docs/decisions.md, "coal in the core").
+string(REPLACE "cmeel.prefix/include" "cmeel.prefix" CMEEL_PREFIXES "${CMEEL_INCLUDE_DIRS}")
+list(APPEND CMAKE_PREFIX_PATH ${CMEEL_PREFIXES})
+find_package(coal 3.0 CONFIG REQUIRED)
+message(STATUS "coal ${coal_VERSION}: ${coal_DIR}")
+
 # NOMINSIZE: nanobind would add -Os, which makes Pinocchio and Eigen ~2x slower
 nanobind_add_module(_native NB_STATIC NOMINSIZE
   src/native/module.cpp
   src/native/observer.cpp
   src/native/guidance.cpp
   src/native/supervisor.cpp
+  src/native/distances.cpp src/native/safety_rows.cpp src/native/bind_rows.cpp
   src/native/alloc_counter.cpp)
 target_include_directories(_native SYSTEM PRIVATE ${PINOCCHIO_INCLUDE_DIR} ${EIGEN3_INCLUDE_DIR} ${BOOST_INCLUDE_DIR})
 # what pinocchio's CMake target would define (pinocchioTargets.cmake), minus template instantiation
@@ -41,6 +51,8 @@ target_compile_definitions(_native PRIVATE
   BOOST_MPL_LIMIT_LIST_SIZE=30 BOOST_MPL_LIMIT_VECTOR_SIZE=30 BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS
   BOOST_FUSION_INVOKE_MAX_ARITY=12)
 target_compile_options(_native PRIVATE -Wall)
+target_link_libraries(_native PRIVATE coal::coal)
+set_target_properties(_native PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib")
 # the allocation counter: every heap allocation the module's own code makes goes through it
 target_link_options(_native PRIVATE
   "LINKER:--wrap=malloc,--wrap=calloc,--wrap=realloc,--wrap=posix_memalign,--wrap=aligned_alloc"

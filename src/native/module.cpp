@@ -14,6 +14,7 @@
 
 namespace nb = nanobind;
 using namespace nb::literals;
+void bind_rows(nb::module_& m);  // bind_rows.cpp
 using namespace leadthrough;
 
 using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
@@ -26,6 +27,7 @@ template <class T> T& self_of(nb::handle h) { return nb::cast<T&>(h); }
 
 NB_MODULE(_native, m) {
   m.doc() = "The compiled real-time core of leadthrough (issue 15).";
+  bind_rows(m);
 
   m.def("allocations_counted", &allocations_counted,
         "Heap allocations made inside the native cycles (counting scopes) since the last reset.");

@@ -97,7 +97,8 @@ class LeadThroughController:
         self.translation = TranslationAdmittance(adm.mass, adm.damping, dt=dt)
         self.rotation = RotationAdmittance(adm.inertia, adm.rot_damping, dt=dt)
         self.plain = PlainAdmittance6D(adm.mass, adm.damping, adm.inertia, adm.rot_damping, dt=dt)
-        self.motion = MotionStage(model, dt, cfg.motion, cfg.safety, tuple(obstacles), recorder=recorder)
+        self.motion = MotionStage(model, dt, cfg.motion, cfg.safety, tuple(obstacles), recorder=recorder,
+                                  backend=cfg.backend)
         self.kin = self.motion.kin
         self.references = self.motion.references
         self.rest_posture = None

@@ -86,13 +86,14 @@ class MotionStage:
             (default: ``config.joint_speed_share`` of the model's velocity limits, its
             acceleration limits).
         recorder: optional QPRecorder receiving every QP solved.
+        backend: ``"python"`` or ``"native"`` (the compiled obstacle rows).
 
     Use: :meth:`reset` with the start state, then :meth:`step` every cycle with the task.
     """
 
     def __init__(self, model: RobotModel, dt: float, config: MotionConfig | None = None,
                  safety: SafetyConfig | None = None, obstacles: tuple[Obstacle, ...] = (), *,
-                 velocity_limits=None, acceleration_limits=None, recorder=None):
+                 velocity_limits=None, acceleration_limits=None, recorder=None, backend: str = "python"):
         self.model = model
         self.n = n = model.n
         self.dt = dt
@@ -106,10 +107,13 @@ class MotionStage:
         self.kin = ReferenceKinematics(model)
         self.bounds = JointAccelerationBounds(model.q_min, model.q_max, self.qd_max, self.qdd_max, dt,
                                               position_margin=config.joint_margin)
-        self.safety = (SafetyConstraints(model, obstacles, safety.clearance, safety.braking_time, dt,
-                                         formulation=safety.obstacle_rows,
-                                         activation_distance=safety.activation_distance,
-                                         geometry=safety.geometry)
+        rows_class = SafetyConstraints
+        if backend == "native":  # the compiled rows, same interface (tests/test_native_safety_rows.py)
+            from .native_rows import NativeSafetyConstraints as rows_class
+        self.safety = (rows_class(model, obstacles, safety.clearance, safety.braking_time, dt,
+                                  formulation=safety.obstacle_rows,
+                                  activation_distance=safety.activation_distance,
+                                  geometry=safety.geometry)
                        if obstacles else None)
         max_rows = self.safety.max_rows if self.safety else 0
         self.qp = MotionQP(n, dt, config, max_obstacle_rows=max_rows, recorder=recorder)

@@ -1,0 +1,199 @@
+// DistanceQuery of leadthrough/motion/distances.py: pre-filter, coal distances, witnesses.
+#include "distances.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace leadthrough {
+
+namespace {
+constexpr double kInf = std::numeric_limits<double>::infinity();
+// the directions in the supporting plane along which support_points picks the extreme vertices
+constexpr double kTangentDirections[4][2] = {{1.0, 1.0}, {-1.0, -1.0}, {1.0, -1.0}, {-1.0, 1.0}};
+
+coal::Transform3s to_coal(const pinocchio::SE3& M) { return coal::Transform3s(M.rotation(), M.translation()); }
+}  // namespace
+
+DistanceQuery::DistanceQuery(double activation, double gjk_tolerance, bool witnesses_, bool capsules_)
+    : activation_distance(activation), witnesses(witnesses_), capsules(capsules_), tolerance_(gjk_tolerance) {}
+
+void DistanceQuery::add_body(LinkBody body) { bodies.push_back(std::move(body)); }
+
+void DistanceQuery::add_obstacle(ObstacleShape obstacle) { obstacles.push_back(std::move(obstacle)); }
+
+void DistanceQuery::finish() {
+  k = static_cast<int>(bodies.size());
+  m = static_cast<int>(obstacles.size());
+  const int K = k * m;
+  distance = Eigen::VectorXd::Constant(K, kInf);
+  sq = Eigen::VectorXd::Zero(K);
+  s = Eigen::VectorXd::Zero(K);
+  link_point = RowMat3::Zero(K, 3);
+  normal = RowMat3::Zero(K, 3);
+  computed.assign(K, 0);
+  pairs.setZero(K, 2);
+  placements.assign(k, pinocchio::SE3::Identity());
+  centers_ = RowMat3::Zero(k, 3);
+  // pair computed <=> dist(c_body, box_obstacle)^2 <= (activation + R_body)^2
+  threshold_sq_.resize(k);
+  for (int i = 0; i < k; ++i) {
+    const double t = activation_distance + bodies[i].bound;
+    threshold_sq_[i] = t * t;
+  }
+  functors_.clear();
+  functors_.reserve(K);
+  requests_.assign(K, coal::DistanceRequest(true));  // as Pinocchio's GeometryData
+  results_.assign(K, coal::DistanceResult());
+  for (int i = 0; i < k; ++i)
+    for (int j = 0; j < m; ++j) functors_.emplace_back(bodies[i].shape.get(), obstacles[j].geometry.get());
+  for (auto& request : requests_) {
+    request.enable_cached_gjk_guess = true;
+    request.gjk_tolerance = tolerance_;
+    request.epa_tolerance = tolerance_;
+    request.enable_signed_distance = true;
+  }
+  world_.clear();
+  heights_.clear();
+  std::size_t most = 0;
+  for (const auto& body : bodies) {
+    world_.emplace_back(RowMat3::Zero(body.vertices.rows(), 3));
+    heights_.emplace_back(Eigen::VectorXd::Zero(body.vertices.rows()));
+    most = std::max<std::size_t>(most, body.vertices.rows());
+  }
+  near_.assign(most, 0);
+}
+
+void DistanceQuery::compute_from_kinematics(const pinocchio::Data& data) {
+  for (int i = 0; i < k; ++i) {  // updateGeometryPlacements
+    const LinkBody& body = bodies[i];
+    placements[i] = body.joint > 0 ? data.oMi[body.joint] * body.placement : body.placement;
+  }
+  evaluate();
+}
+
+void DistanceQuery::evaluate() {
+  distance.setConstant(kInf);
+  count = 0;
+  if (k == 0 || m == 0) return;
+  for (int i = 0; i < k; ++i) centers_.row(i) = placements[i].translation().transpose();
+  // pre-filter: the body's bounding sphere against the obstacle's bounding box
+  for (int i = 0; i < k; ++i) {
+    for (int j = 0; j < m; ++j) {
+      const ObstacleShape& o = obstacles[j];
+      const Eigen::Vector3d diff = centers_.row(i).transpose() - o.box_center;
+      double total = 0.0;
+      for (int c = 0; c < 3; ++c) {
+        double local = diff[0] * o.box_rotation(0, c) + diff[1] * o.box_rotation(1, c) + diff[2] * o.box_rotation(2, c);
+        local = std::abs(local) - o.box_half[c];
+        local = std::max(local, 0.0);
+        total += local * local;
+      }
+      const int f = i * m + j;
+      sq[f] = total;
+      computed[f] = total <= threshold_sq_[i];
+    }
+  }
+  const double act = witnesses ? activation_distance : -kInf;
+  int last = -1;
+  Eigen::Vector3d c, z;
+  double half = 0.0, inv_len = 0.0;
+  for (int f = 0; f < k * m; ++f) {
+    if (!computed[f]) continue;
+    const int i = f / m, j = f - (f / m) * m;
+    pairs(count, 0) = i;
+    pairs(count, 1) = j;
+    ++count;
+    coal::DistanceResult& res = results_[f];
+    res.clear();  // pinocchio::computeDistance
+    functors_[f](to_coal(placements[i]), obstacles[j].transform, requests_[f], res);
+    const double d = res.min_distance;
+    distance[f] = d;
+    if (!(d <= act)) continue;  // too far for a row (or distances only)
+    const Eigen::Vector3d p1 = res.nearest_points[0];
+    Eigen::Vector3d n = res.normal;
+    const double nn = n[0] * n[0] + n[1] * n[1] + n[2] * n[2];
+    if (std::abs(nn - 1.0) > 1e-9) repair_normal(i, j, n, nn);
+    link_point.row(f) = p1.transpose();
+    normal.row(f) = n.transpose();
+    if (!capsules) continue;
+    if (i != last) {  // capsule centre and axis, once per link
+      last = i;
+      c = centers_.row(i).transpose();
+      z = placements[i].rotation().col(2);
+      half = bodies[i].half_length;
+      inv_len = bodies[i].inv_length;
+    }
+    const double t = ((p1[0] - c[0]) * z[0] + (p1[1] - c[1]) * z[1] + (p1[2] - c[2]) * z[2] + half) * inv_len;
+    s[f] = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
+  }
+}
+
+void DistanceQuery::repair_normal(int i, int j, Eigen::Vector3d& n, double nn) const {
+  if (std::isfinite(nn) && nn > 0.25) {
+    n /= std::sqrt(nn);
+    return;
+  }
+  const Eigen::Vector3d c = placements[i].translation();
+  const Eigen::Vector3d z = placements[i].rotation().col(2);
+  const double half = bodies[i].half_length;
+  const Eigen::Vector3d& o = obstacles[j].center;
+  const double t = std::clamp((o - c).dot(z), -half, half);
+  const Eigen::Vector3d d = o - (c + t * z);
+  const double nd = d.dot(d);
+  n = nd > 1e-24 ? Eigen::Vector3d(d / std::sqrt(nd)) : Eigen::Vector3d(0.0, 0.0, 1.0);
+}
+
+int DistanceQuery::support_points(int pair, double band, double* points, double* heights) {
+  const int i = pair / m;
+  const RowMat3& local = bodies[i].vertices;
+  const int p = static_cast<int>(local.rows());
+  if (capsules || p == 0) return 0;
+  const pinocchio::SE3& M = placements[i];
+  RowMat3& world = world_[i];
+  const Eigen::Vector3d n = normal.row(pair).transpose();
+  const double d = distance[pair];
+  const double offset = n.dot(link_point.row(pair).transpose()) + d;  // n . p_obstacle
+  Eigen::VectorXd& h = heights_[i];
+  int count_near = 0;
+  for (int v = 0; v < p; ++v) {
+    world.row(v) = (M.rotation() * local.row(v).transpose() + M.translation()).transpose();
+    h[v] = -world.row(v).dot(n.transpose()) + offset;
+    if (h[v] <= d + band) near_[count_near++] = v;
+  }
+  if (count_near > kSupportPoints) {
+    // two unit vectors spanning the plane (Duff et al. 2017)
+    const double sign = n[2] >= 0.0 ? 1.0 : -1.0;
+    const double a = -1.0 / (sign + n[2]);
+    const double b = n[0] * n[1] * a;
+    const Eigen::Vector3d t0(1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]);
+    const Eigen::Vector3d t1(b, sign + n[1] * n[1] * a, -n[1]);
+    int extreme[kSupportPoints];
+    for (int dir = 0; dir < kSupportPoints; ++dir) {
+      double best = -kInf;
+      int arg = 0;
+      for (int r = 0; r < count_near; ++r) {
+        const auto w = world.row(near_[r]);
+        const double score = w.dot(t0.transpose()) * kTangentDirections[dir][0] +
+                             w.dot(t1.transpose()) * kTangentDirections[dir][1];
+        if (score > best) {
+          best = score;
+          arg = r;
+        }
+      }
+      extreme[dir] = arg;
+    }
+    std::sort(extreme, extreme + kSupportPoints);
+    const int unique = static_cast<int>(std::unique(extreme, extreme + kSupportPoints) - extreme);
+    for (int r = 0; r < unique; ++r) near_[r] = near_[extreme[r]];  // extreme is sorted: in place
+    count_near = unique;
+  }
+  for (int r = 0; r < count_near; ++r) {
+    const int v = near_[r];
+    for (int c = 0; c < 3; ++c) points[3 * r + c] = world(v, c);
+    heights[r] = h[v];
+  }
+  return count_near;
+}
+
+}  // namespace leadthrough

@@ -1,0 +1,262 @@
+"""The native obstacle rows (``src/native/safety_rows.cpp``, ``distances.cpp``) against
+SafetyConstraints, their specification (motion/safety_rows.py, motion/distances.py).
+
+Random poses and velocities (hypothesis) near random obstacles of every kind (rotated box,
+convex hull, point), on three arms, in both row formulations: the same rows (count, labels
+exactly; A, b, room, depth within 1e-9), the same distances (1e-12 m: coal's same C++ code on
+placements that differ by rounding), the same ok flags for non-finite input, and no heap
+allocation in the native update (the module's counter; coal's own allocations in a
+subprocess with glibc's mtrace)."""
+
+from __future__ import annotations
+
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings, strategies as st
+
+import leadthrough._native as native
+from leadthrough.io.robot_files import load_robot
+from leadthrough.motion import BoxObstacle, ConvexObstacle, PointObstacle, SafetyConstraints
+from leadthrough.motion.kinematics import ReferenceKinematics
+from leadthrough.motion.native_rows import NativeSafetyConstraints
+
+TOL = 1e-9        # rows
+DIST_TOL = 1e-12  # [m] distances
+CLEAR, TS, DT = 0.05, 0.2, 0.004
+ROBOTS = ["panda", "ur5", "xarm7"]
+_models: dict = {}
+
+
+def robot(name):
+    if name not in _models:
+        _models[name] = load_robot(name)
+    return _models[name]
+
+
+def random_state(model, rng):
+    lo = np.where(np.isfinite(model.q_min), model.q_min, -np.pi)
+    hi = np.where(np.isfinite(model.q_max), model.q_max, np.pi)
+    q = rng.uniform(lo, hi)
+    qd = rng.normal(0.0, 0.5, model.n) * np.asarray(model.qd_max)
+    return q, qd
+
+
+def obstacles_near(model, q, rng):
+    """One obstacle of every kind, each near a random point of a random link capsule (from
+    2 cm inside its surface to 15 cm outside)."""
+    seg = model.capsule_segments(q)
+    radii = [c.radius for c in model.capsules]
+
+    def near_point(extra):
+        i = int(rng.integers(len(radii)))
+        s = rng.uniform()
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        gap = rng.uniform(-0.02, 0.15)
+        return seg[i, 0] + s * (seg[i, 1] - seg[i, 0]) + direction * (radii[i] + gap + extra)
+
+    size = rng.uniform(0.05, 0.3, 3)
+    box = BoxObstacle(near_point(0.5 * size.min()), size, rotation=rng.uniform(-np.pi, np.pi, 3))
+    hull = ConvexObstacle(near_point(0.05) + rng.normal(size=(9, 3)) * 0.05)
+    point = PointObstacle(near_point(0.0))
+    return (box, hull, point)
+
+
+def pair(model, obstacles, formulation, geometry="capsules", **kwargs):
+    args = (model, obstacles, CLEAR, TS, DT)
+    kw = dict(formulation=formulation, geometry=geometry, **kwargs)
+    return SafetyConstraints(*args, **kw), NativeSafetyConstraints(*args, **kw)
+
+
+def assert_rows_agree(py, nat):
+    assert nat.ok == py.ok
+    assert nat.count == py.count
+    for name in ("link", "obstacle", "vertex", "end"):
+        np.testing.assert_array_equal(getattr(nat, name), getattr(py, name), err_msg=name)
+    for name in ("A", "b", "room", "depth"):
+        np.testing.assert_allclose(getattr(nat, name), getattr(py, name), atol=TOL, rtol=0, err_msg=name)
+    np.testing.assert_allclose(nat.distance, py.distance, atol=DIST_TOL, rtol=0)
+    if math.isnan(py.min_distance):
+        assert math.isnan(nat.min_distance)
+    else:
+        assert nat.min_distance == pytest.approx(py.min_distance, abs=DIST_TOL, rel=0)
+    np.testing.assert_array_equal(nat.distances.computed, py.distances.computed)
+    np.testing.assert_allclose(nat.pair_distance, py.pair_distance, atol=DIST_TOL, rtol=0)
+
+
+@pytest.mark.parametrize("formulation", ["damper", "vertex"])
+@pytest.mark.parametrize("name", ROBOTS)
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1), with_kinematics=st.booleans())
+def test_rows_match_the_python_rows(name, formulation, seed, with_kinematics):
+    """A short random walk of (q, qd) near random obstacles: every cycle the same rows. The
+    Python side reads the controller's kinematics object or computes its own (both are the
+    specification); the native side always computes its kinematics itself."""
+    model = robot(name)
+    rng = np.random.default_rng(seed)
+    q, qd = random_state(model, rng)
+    py, nat = pair(model, obstacles_near(model, q, rng), formulation)
+    kin = ReferenceKinematics(model) if with_kinematics else None
+    rows_seen = 0
+    for _ in range(6):
+        if kin is not None:
+            kin.update(q, qd)
+        p = py.update(q, qd, kin)
+        assert_rows_agree(p, nat.update(q, qd, kin))
+        if formulation == "damper":  # the witnesses of the rows too
+            sel = p.distances.computed & (p.distances.distance <= py.activation_distance)
+            np.testing.assert_allclose(nat.distances.link_point[sel], p.distances.link_point[sel], atol=1e-10)
+            np.testing.assert_allclose(nat.distances.normal[sel], p.distances.normal[sel], atol=1e-8)
+            np.testing.assert_allclose(nat.distances.s[sel], p.distances.s[sel], atol=1e-8)
+        rows_seen += p.count
+        q = np.clip(q + DT * qd, model.q_min, model.q_max)
+        qd = qd + DT * rng.normal(0.0, 2.0, model.n)
+
+
+@pytest.mark.parametrize("name", ROBOTS)
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**32 - 1))
+def test_convex_link_geometry_rows_match(name, seed):
+    """The links' convex bodies (damper rows at the witnesses and the near vertices of pairs
+    about to bind): the same rows as the Python rows."""
+    model = robot(name)
+    rng = np.random.default_rng(seed)
+    q, qd = random_state(model, rng)
+    py, nat = pair(model, obstacles_near(model, q, rng), "damper", geometry="convex")
+    for _ in range(4):
+        assert_rows_agree(py.update(q, qd), nat.update(q, qd))
+        q = np.clip(q + DT * qd, model.q_min, model.q_max)
+
+
+@pytest.mark.parametrize("formulation", ["damper", "vertex"])
+def test_rows_are_built_and_labelled(formulation):
+    """Not a vacuous comparison: a Panda pose with rows of every obstacle kind."""
+    model = robot("panda")
+    q = model.home.copy()
+    seg = model.capsule_segments(q)
+    mid = 0.5 * (seg[3, 0] + seg[3, 1])
+    obstacles = (BoxObstacle(mid + [0.12, 0.0, 0.0], [0.1, 0.1, 0.1]),
+                 ConvexObstacle(mid + [-0.14, 0.0, 0.0] + np.random.default_rng(0).normal(size=(8, 3)) * 0.02),
+                 PointObstacle(mid + [0.0, 0.12, 0.0]))
+    py, nat = pair(model, obstacles, formulation)
+    qd = 0.3 * np.ones(model.n)
+    p = py.update(q, qd)
+    r = nat.update(q, qd)
+    assert set(p.obstacle.tolist()) == {0, 1, 2}
+    assert r.count == p.count > 0
+    assert_rows_agree(p, r)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf, 1e200])
+@pytest.mark.parametrize("where", ["q", "qd"])
+def test_non_finite_input_gives_no_rows(bad, where):
+    model = robot("ur5")
+    rng = np.random.default_rng(3)
+    q, qd = random_state(model, rng)
+    py, nat = pair(model, obstacles_near(model, q, rng), "damper")
+    assert_rows_agree(py.update(q, qd), nat.update(q, qd))
+    (q if where == "q" else qd)[2] = bad
+    p, r = py.update(q, qd), nat.update(q, qd)
+    assert not p.ok and not r.ok and r.count == 0 and math.isnan(r.min_distance)
+    assert_rows_agree(p, r)
+    (q if where == "q" else qd)[2] = 0.1  # and back
+    assert_rows_agree(py.update(q, qd), nat.update(q, qd))
+    assert nat.rows.ok
+
+
+def test_no_obstacles_and_far_obstacles():
+    model = robot("panda")
+    q, qd = model.home.copy(), np.zeros(model.n)
+    for obstacles in ((), (PointObstacle([5.0, 5.0, 5.0]),)):
+        py, nat = pair(model, obstacles, "damper")
+        p, r = py.update(q, qd), nat.update(q, qd)
+        assert r.count == 0 and r.min_distance == math.inf and r.ok
+        assert_rows_agree(p, r)
+
+
+def test_same_errors_as_the_python_rows():
+    model = robot("panda")
+    from leadthrough.errors import ConfigError
+    for kwargs, field in ((dict(formulation="normal"), "formulation"), (dict(activation_distance=0.01), "activation_distance"),
+                          (dict(geometry="convex", formulation="vertex"), "formulation")):
+        with pytest.raises(ConfigError) as py_err:
+            SafetyConstraints(model, (), CLEAR, TS, DT, **kwargs)
+        with pytest.raises(ConfigError) as nat_err:
+            NativeSafetyConstraints(model, (), CLEAR, TS, DT, **kwargs)
+        assert str(nat_err.value) == str(py_err.value)
+        assert py_err.value.field == field
+
+
+# -- allocations ----------------------------------------------------------------------------------
+@pytest.mark.parametrize("formulation", ["damper", "vertex"])
+def test_native_update_allocates_nothing(formulation):
+    """The module's own code (Eigen, Pinocchio, coal's inline headers) allocates nothing in
+    hundreds of updates with rows (the counter sees the test hook's allocations)."""
+    model = robot("panda")
+    rng = np.random.default_rng(5)
+    q, qd = random_state(model, rng)
+    _, nat = pair(model, obstacles_near(model, q, rng), formulation)
+    native.reset_allocations_counted()
+    native._allocate_while_counting(2)
+    assert native.allocations_counted() >= 4
+    native.reset_allocations_counted()
+    rows = 0
+    for _ in range(300):
+        rows += nat.update(q, qd).count
+        q = q + DT * qd
+    assert rows > 0
+    assert native.allocations_counted() == 0
+
+
+COAL_TRACE = textwrap.dedent("""
+    import sys
+    import numpy as np
+    sys.path.insert(0, {tests!r})
+    import leadthrough._native as native
+    from test_native_safety_rows import DT, robot, random_state, obstacles_near, pair
+    model = robot("panda")
+    rng = np.random.default_rng(5)
+    q, qd = random_state(model, rng)
+    _, nat = pair(model, obstacles_near(model, q, rng), {formulation!r})
+    Q = np.array([q + DT * k * qd for k in range(200)])
+    QD = np.tile(qd, (200, 1))
+    nat.update(q, qd)
+    print(native._trace_rows_updates(nat._core, Q, QD, {extra}), nat._core.pair_count)
+""")
+
+
+def traced_allocations(tmp_path, formulation, extra):
+    """(rows built, pairs computed by coal in the last update, malloc calls logged) of 200
+    native updates traced by glibc's mtrace in a subprocess."""
+    trace = tmp_path / f"malloc-{formulation}-{extra}.trace"
+    script = COAL_TRACE.format(tests=os.path.dirname(__file__), formulation=formulation, extra=extra)
+    env = {**os.environ, "LD_PRELOAD": MALLOC_DEBUG, "MALLOC_TRACE": str(trace),
+           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    rows, pairs = map(int, out.stdout.split()[-2:])
+    lines = trace.read_text().splitlines()
+    assert lines and lines[0].startswith("= Start")  # mtrace was active
+    return rows, pairs, [line for line in lines if " + 0x" in line]
+
+
+MALLOC_DEBUG = "/lib/x86_64-linux-gnu/libc_malloc_debug.so.0"
+
+
+@pytest.mark.skipif(not os.path.exists(MALLOC_DEBUG), reason="glibc's malloc debug library (mtrace) is not installed")
+@pytest.mark.parametrize("formulation", ["damper", "vertex"])
+def test_coal_allocates_nothing_in_the_distance_queries(tmp_path, formulation):
+    """coal is a shared library, outside the module's allocation counter: glibc's mtrace logs
+    every malloc of every library during 200 native updates (coal computing every near pair,
+    rows built): none. The positive control: 3 allocations after the updates are logged."""
+    rows, pairs, allocations = traced_allocations(tmp_path, formulation, 0)
+    assert rows > 0 and pairs > 0
+    assert allocations == []
+    _, _, allocations = traced_allocations(tmp_path, formulation, 3)
+    assert len(allocations) == 3
