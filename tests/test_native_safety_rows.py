@@ -227,36 +227,50 @@ COAL_TRACE = textwrap.dedent("""
     Q = np.array([q + DT * k * qd for k in range(200)])
     QD = np.tile(qd, (200, 1))
     nat.update(q, qd)
-    print(native._trace_rows_updates(nat._core, Q, QD, {extra}), nat._core.pair_count)
+    rows = native._trace_rows_updates(nat._core, Q, QD, {extra})
+    queries = 0  # coal distance queries of the traced updates (the same again, untraced)
+    for x, v in zip(Q, QD):
+        nat.update(x, v)
+        queries += nat._core.pair_count
+    print(rows, queries)
 """)
+MALLOC_DEBUG = "/lib/x86_64-linux-gnu/libc_malloc_debug.so.0"
 
 
 def traced_allocations(tmp_path, formulation, extra):
-    """(rows built, pairs computed by coal in the last update, malloc calls logged) of 200
-    native updates traced by glibc's mtrace in a subprocess."""
+    """(rows built, coal distance queries, [(address, size)] of the malloc calls, the
+    addresses freed) of 200 native updates traced by glibc's mtrace in a subprocess."""
     trace = tmp_path / f"malloc-{formulation}-{extra}.trace"
     script = COAL_TRACE.format(tests=os.path.dirname(__file__), formulation=formulation, extra=extra)
     env = {**os.environ, "LD_PRELOAD": MALLOC_DEBUG, "MALLOC_TRACE": str(trace),
            "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    rows, pairs = map(int, out.stdout.split()[-2:])
+    rows, queries = map(int, out.stdout.split()[-2:])
     lines = trace.read_text().splitlines()
     assert lines and lines[0].startswith("= Start")  # mtrace was active
-    return rows, pairs, [line for line in lines if " + 0x" in line]
-
-
-MALLOC_DEBUG = "/lib/x86_64-linux-gnu/libc_malloc_debug.so.0"
+    allocated = [(line.split()[-2], int(line.split()[-1], 16)) for line in lines if " + 0x" in line]
+    freed = [line.split()[-1] for line in lines if " - 0x" in line]
+    return rows, queries, allocated, freed
 
 
 @pytest.mark.skipif(not os.path.exists(MALLOC_DEBUG), reason="glibc's malloc debug library (mtrace) is not installed")
 @pytest.mark.parametrize("formulation", ["damper", "vertex"])
-def test_coal_allocates_nothing_in_the_distance_queries(tmp_path, formulation):
+def test_coal_allocations_in_the_distance_queries(tmp_path, formulation):
     """coal is a shared library, outside the module's allocation counter: glibc's mtrace logs
-    every malloc of every library during 200 native updates (coal computing every near pair,
-    rows built): none. The positive control: 3 allocations after the updates are logged."""
-    rows, pairs, allocations = traced_allocations(tmp_path, formulation, 0)
-    assert rows > 0 and pairs > 0
-    assert allocations == []
-    _, _, allocations = traced_allocations(tmp_path, formulation, 3)
-    assert len(allocations) == 3
+    every malloc of every library during 200 native updates. The module's code makes none
+    (test above); coal 3.0.3 makes about two per distance query and frees them at once: its
+    release-build COAL_ASSERT constructs the exception it would throw (an std::string of
+    52-112 bytes) in GJK::reset, GJKExtractWitnessPointsAndNormal and runGJKAndEPA
+    (docs/decisions.md, "coal in the core"). Measured here, so that a change shows. The
+    positive control: 3 allocations after the updates are logged too. Besides, the first EPA
+    run of a pair (its first penetration) sizes EPA's buffers (two allocations, ~23 kB)."""
+    rows, queries, allocated, freed = traced_allocations(tmp_path, formulation, 0)
+    assert rows > 0 and queries > 0
+    messages = [a for a, size in allocated if size < 256]      # coal's assertion messages
+    buffers = [size for _, size in allocated if size >= 256]   # EPA's storage, on a pair's first penetration
+    assert 0 < len(messages) <= 3 * queries
+    assert set(messages) <= set(freed)                         # each freed again at once
+    assert len(buffers) <= 2 * 8 * 3                           # at most once per pair (8 capsules, 3 obstacles)
+    _, _, with_control, _ = traced_allocations(tmp_path, formulation, 3)
+    assert len(with_control) == len(allocated) + 3
