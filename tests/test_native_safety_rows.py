@@ -103,7 +103,6 @@ def test_rows_match_the_python_rows(name, formulation, seed, with_kinematics):
     q, qd = random_state(model, rng)
     py, nat = pair(model, obstacles_near(model, q, rng), formulation)
     kin = ReferenceKinematics(model) if with_kinematics else None
-    rows_seen = 0
     for _ in range(6):
         if kin is not None:
             kin.update(q, qd)
@@ -114,7 +113,6 @@ def test_rows_match_the_python_rows(name, formulation, seed, with_kinematics):
             np.testing.assert_allclose(nat.distances.link_point[sel], p.distances.link_point[sel], atol=1e-10)
             np.testing.assert_allclose(nat.distances.normal[sel], p.distances.normal[sel], atol=1e-8)
             np.testing.assert_allclose(nat.distances.s[sel], p.distances.s[sel], atol=1e-8)
-        rows_seen += p.count
         q = np.clip(q + DT * qd, model.q_min, model.q_max)
         qd = qd + DT * rng.normal(0.0, 2.0, model.n)
 
