@@ -10,7 +10,12 @@ turns at every configuration so that a shared machine's drift hits them alike. P
 * ``python (own kinematics)``: ``update(q, qd)``, its own Pinocchio pass included;
 * ``native``: ``update(q, qd)``, kinematics, coal and rows in C++ (plus the Python adapter).
 
-    .venv/bin/python -m bench.native_rows [--updates 4000] [--geometry capsules]
+Then the whole control cycle (``bench/cycle.py``'s loop: the same Panda and boxes, goal-seeking
+pushes on the ideal robot) with ``backend = "python"`` and ``"native"`` (the native back end
+has the native observer, guidance, supervisor check and these rows): cycle time and the
+obstacle block ("constraints": rows and joint bounds).
+
+    .venv/bin/python -m bench.native_rows [--updates 4000] [--geometry capsules] [--cycles 2000]
 """
 
 from __future__ import annotations
@@ -82,12 +87,33 @@ def run(updates: int = 4000, geometry: str = "capsules", formulations=("damper",
     return out
 
 
+def cycle_costs(cycles: int, geometry: str = "capsules") -> dict:
+    """The controller's cycle per back end (bench/cycle.py's loop), the back ends in turn."""
+    from bench import cycle
+
+    block = list(cycle.BLOCKS).index("constraints")
+    out = {}
+    for backend in ("python", "native"):
+        run = cycle.run(cycles, link_geometry=geometry, backend=backend)
+        out[backend] = {"cycles": int(run.cycle_time.size),
+                        "cycle_median_us": _us(np.median(run.cycle_time)),
+                        "cycle_p99_us": _us(np.percentile(run.cycle_time, 99)),
+                        "constraints_median_us": _us(np.median(run.block_time[:, block])),
+                        "constraints_p99_us": _us(np.percentile(run.block_time[:, block], 99)),
+                        "rows_max": int(run.rows.max()),
+                        "min_distance_m": round(float(np.min(run.min_distance)), 5)}
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--updates", type=int, default=4000)
     parser.add_argument("--geometry", default="capsules", choices=("capsules", "convex"))
+    parser.add_argument("--cycles", type=int, default=2000, help="whole-cycle comparison (0: skip)")
     args = parser.parse_args()
     res = run(args.updates, args.geometry)
+    if args.cycles:
+        res["cycle"] = cycle_costs(args.cycles, args.geometry)
     print(json.dumps(res, indent=1))
     for formulation in ("damper", "vertex"):
         if formulation not in res:
@@ -96,6 +122,10 @@ def main() -> None:
         print(f"{formulation}: " + "; ".join(f"{name} {s[name]['median_us']:.0f} / {s[name]['p99_us']:.0f} us"
                                              for name in ("python (stage)", "python (own kinematics)", "native"))
               + f" (median / p99; {s['rows_mean']} rows)")
+    for backend, c in res.get("cycle", {}).items():
+        print(f"cycle {backend}: {c['cycle_median_us']:.0f} / {c['cycle_p99_us']:.0f} us, constraints block "
+              f"{c['constraints_median_us']:.0f} / {c['constraints_p99_us']:.0f} us (median / p99), "
+              f"closest {c['min_distance_m']} m")
 
 
 if __name__ == "__main__":
