@@ -191,6 +191,48 @@ def test_same_errors_as_the_python_rows():
         assert py_err.value.field == field
 
 
+@pytest.mark.parametrize("formulation", ["damper", "vertex"])
+def test_motion_stage_with_native_rows_follows_the_python_stage(formulation):
+    """MotionStage(backend="native") uses the native rows; pushing the Panda's TCP towards a box
+    for 1.6 s (from 16 cm to the clearance, where the rows stop it), its references stay within
+    1e-9 of the Python stage's."""
+    from leadthrough.guidance import TranslationAdmittance
+    from leadthrough.motion import MotionConfig, MotionStage, SafetyConfig, TaskTarget
+    from leadthrough.motion.task import AxisTask
+
+    model = robot("panda")
+    q0 = model.home.copy()
+    tcp = model.capsule_segments(q0)[-1, 1]
+    box = BoxObstacle(tcp + [0.3, 0.0, 0.0], [0.1, 0.3, 0.3])
+    config = MotionConfig(v_max=0.25, task_acceleration=2.5, joint_margin=0.01)
+    safety = SafetyConfig(clearance=CLEAR, obstacle_rows=formulation, link_geometry="capsules")
+    loops = []
+    for backend in ("python", "native"):
+        stage = MotionStage(model, DT, config, safety, (box,), velocity_limits=model.qd_max, backend=backend)
+        stage.reset(q0)
+        task, target, adm = AxisTask(), TaskTarget(), TranslationAdmittance(dt=DT)
+        task.start(stage.kin.position, stage.kin.rotation, 0, False)
+        adm.start(stage.kin.position, 0)
+        loops.append((stage, task, target, adm))
+    assert type(loops[1][0].safety) is NativeSafetyConstraints and type(loops[0][0].safety) is SafetyConstraints
+    distances = []
+    for _ in range(400):
+        for stage, task, target, adm in loops:
+            f = adm.filter
+            sigma, sigma_dot = f.sigma, f.sigma_dot
+            adm.update(20.0)
+            task.fill(stage.kin, target, sigma, sigma_dot, f.sigma, f.sigma_dot)
+            result = stage.step(target)
+            adm.overwrite_from_position(stage.kin.position, stage.kin.twist[:3])
+        (py, *_), (nat, *_) = loops
+        np.testing.assert_allclose(nat.references.q, py.references.q, atol=TOL, rtol=0)
+        np.testing.assert_allclose(nat.references.qd, py.references.qd, atol=TOL, rtol=0)
+        assert nat.result.status == py.result.status
+        assert nat.result.min_distance == pytest.approx(py.result.min_distance, abs=1e-10)
+        distances.append(py.result.min_distance)
+    assert distances[0] > 0.15 and CLEAR <= distances[-1] < CLEAR + 0.01  # approached, held off
+
+
 # -- allocations ----------------------------------------------------------------------------------
 @pytest.mark.parametrize("formulation", ["damper", "vertex"])
 def test_native_update_allocates_nothing(formulation):
