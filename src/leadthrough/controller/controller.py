@@ -51,6 +51,8 @@ from .config import ControllerConfig
 from .supervisor import Outcome, Supervisor
 
 _perf = time.perf_counter
+# the rest-posture pull is full from this many times the rest speeds up (0 at rest, see _pull_scale)
+PULL_RAMP = 10.0
 _AXIS_STATES = (State.TRANSLATE_X, State.TRANSLATE_Y, State.TRANSLATE_Z,
                 State.ROTATE_X, State.ROTATE_Y, State.ROTATE_Z)
 
@@ -249,6 +251,7 @@ class LeadThroughController:
         if tracer is not None:
             tracer.guidance(self, enabled, state)
 
+        self.motion.set_pull_scale(self._pull_scale())
         result = self.motion.step(self.target, cycle=self.cycle)
         if not result.rows_ok:  # no rows could be built: never move on without them
             outcome = max(outcome, Outcome.BRAKE)
@@ -343,6 +346,16 @@ class LeadThroughController:
         rest_v, rest_w = self._rest_speed
         return (math.sqrt(twist[0] ** 2 + twist[1] ** 2 + twist[2] ** 2) < rest_v and
                 math.sqrt(twist[3] ** 2 + twist[4] ** 2 + twist[5] ** 2) < rest_w)
+
+    def _pull_scale(self) -> float:
+        """The rest-posture pull's share (redundancy QP, eq. 27): 0 while the commanded TCP is
+        at rest, rising linearly to 1 at ``PULL_RAMP`` times the rest speeds (continuous, so
+        the null space neither jumps when guiding starts nor keeps moving once the arm is let go)."""
+        twist = self.kin.twist
+        rest_v, rest_w = self._rest_speed
+        s = max(math.sqrt(twist[0] ** 2 + twist[1] ** 2 + twist[2] ** 2) / rest_v,
+                math.sqrt(twist[3] ** 2 + twist[4] ** 2 + twist[5] ** 2) / rest_w)
+        return min(max((s - 1.0) / (PULL_RAMP - 1.0), 0.0), 1.0)
 
     def _axis_reference(self, state: State, mu: np.ndarray) -> None:
         fsm, kin = self.fsm, self.kin

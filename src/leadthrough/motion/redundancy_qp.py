@@ -7,6 +7,10 @@ QP's u0. qd_rest = K_rest (q_rest - q) is our addition (K_rest = 0 gives the pap
 the smallest joint velocity alone lets the null space wander, and after an obstacle has
 pushed the elbow aside nothing would bring it back, so over a session the joints drift to
 their limits; a weak pull (1/K_rest = 2 s) to the posture the session started in stops that.
+The pull acts while the arm is guided, scaled by ``pull_scale`` in [0, 1] (the controller sets
+it from the commanded TCP speed, 0 at rest): a pull at rest would move the joints of an arm
+the operator has let go (a Panda whose elbow an obstacle had pushed aside turned joints 1 and 3
+back at up to 0.2 rad/s for seconds), and the posture comes back over the next guided motion.
 Solved only when the arm is redundant (n > 6).
 """
 
@@ -27,6 +31,7 @@ class RedundancyQP:
         self._recorder = recorder
         self.q_rest: np.ndarray | None = None
         self.rest_gain = 0.0
+        self.pull_scale = 1.0
         self._pull = np.zeros(n)
         self._Ju0 = np.zeros(6)
 
@@ -34,6 +39,10 @@ class RedundancyQP:
         """The posture q_rest [rad] the null space is pulled towards, with gain K_rest [1/s]."""
         self.q_rest = None if q_rest is None else np.array(q_rest, dtype=float)
         self.rest_gain = float(gain)
+
+    def set_pull_scale(self, scale: float) -> None:
+        """Scale the pull to the rest posture by ``scale`` in [0, 1] (0: no pull)."""
+        self.pull_scale = min(max(float(scale), 0.0), 1.0)
 
     def reset_warm_start(self) -> None:
         self._warm = None
@@ -47,9 +56,10 @@ class RedundancyQP:
         rq = self.qp
         rq.set_rows(6 + m_obs)
         rq.g[:] = qd
-        if self.rest_gain and self.q_rest is not None:
+        gain = self.rest_gain * self.pull_scale
+        if gain and self.q_rest is not None:
             np.subtract(self.q_rest, q, out=self._pull)
-            self._pull *= self.rest_gain
+            self._pull *= gain
             rq.g -= self._pull
         rq.A[:6] = J_next
         np.dot(J_next, u0, out=self._Ju0)

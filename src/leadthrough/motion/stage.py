@@ -135,6 +135,11 @@ class MotionStage:
         if self.redundancy is not None:
             self.redundancy.set_rest_posture(q_rest, gain)
 
+    def set_pull_scale(self, scale: float) -> None:
+        """Scale the rest-posture pull by ``scale`` in [0, 1] (0: the null space comes to rest)."""
+        if self.redundancy is not None:
+            self.redundancy.set_pull_scale(scale)
+
     def resync(self, q: np.ndarray, qd: np.ndarray) -> None:
         """Restart the references from a measured state q [rad], qd [rad/s], clipped into the
         limits (after missed samples the servo has held the robot meanwhile)."""
