@@ -68,3 +68,47 @@ def test_a_changed_block_is_named_first(panda, tmp_path):
     path = save_trace(altered, tmp_path / "t.npz", scenario="x")
     again, meta = load_trace(path)
     assert meta == {"scenario": "x"} and set(again) == {f"{b}.{f}" for b, fs in FIELDS.items() for f in fs}
+
+
+_REPLAYS = """
+import sys
+sys.path[:0] = [{tests!r}, {golden!r}]
+import numpy as np
+from golden_cases import scenario_of
+from test_trace import GOLDEN, replay
+from leadthrough.io.robot_files import load_robot
+from leadthrough.io.trace_file import load_trace
+panda = load_robot("panda")
+out = {{}}
+for i, name in enumerate(sys.argv[2].split(",")):
+    trace = replay(panda, scenario_of(name), load_trace(GOLDEN / f"{{name}}.npz")[0])
+    for key in ("motion.u", "motion.min_distance", "motion.rows", "motion.qd_ref"):
+        out[f"{{i}}.{{key}}"] = trace[key]
+np.savez(sys.argv[1], **out)
+"""
+
+
+def _replays_in_a_new_process(tmp_path, names: str) -> dict:
+    """The traces of replays of the golden streams ``names`` (comma-separated), one after
+    another on one model, in a fresh interpreter (nothing computed before them)."""
+    import subprocess
+
+    here = Path(__file__).parent
+    path = tmp_path / f"{names.replace(',', '_')}.npz"
+    code = _REPLAYS.format(tests=str(here), golden=str(GOLDEN))
+    subprocess.run([sys.executable, "-c", code, str(path), names], check=True, timeout=600)
+    return dict(np.load(path))
+
+
+def test_an_obstacle_run_does_not_depend_on_what_ran_before(tmp_path):
+    """Two convex-geometry controllers built one after another on the same model give
+    bit-identical traces, and a capsule run before them changes nothing: each starts from
+    the same state (coal's box support kept a static from the first query of the process,
+    see robot.convex.box_convex; exp3_convex then differed by 2e-7 rad/s^2 at cycle 432
+    depending on whether exp3 had run before)."""
+    alone = _replays_in_a_new_process(tmp_path, "exp3_convex,exp3_convex")
+    after = _replays_in_a_new_process(tmp_path, "exp3,exp3_convex")
+    assert alone["0.motion.rows"].max() > 0
+    for key in ("motion.u", "motion.min_distance", "motion.rows", "motion.qd_ref"):
+        assert np.array_equal(alone[f"0.{key}"], alone[f"1.{key}"]), key
+        assert np.array_equal(alone[f"0.{key}"], after[f"1.{key}"]), key

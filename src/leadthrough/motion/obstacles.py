@@ -32,7 +32,7 @@ import numpy as np
 
 from .. import _checks
 from ..errors import ConfigError
-from ..robot.convex import coal_convex
+from ..robot.convex import box_convex, coal_convex
 
 __all__ = ["BoxObstacle", "ConvexObstacle", "Obstacle", "PointObstacle", "check_obstacles"]
 
@@ -103,7 +103,7 @@ class BoxObstacle(Obstacle):
         signs = np.array([[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)
                           for sz in (-1.0, 1.0)])
         corners = center + (signs * half) @ rot.T
-        geometry = coal.Box(float(size[0]), float(size[1]), float(size[2]))
+        geometry, _, self._coal_containers = box_convex(half)  # not a coal.Box: see box_convex
         transform = coal.Transform3s(rot, center)
         super().__init__(corners, geometry, transform)
         self._bounding_box = (_checks.frozen_array(center), _checks.frozen_array(rot),

@@ -4,7 +4,8 @@ Each collision geometry of a moving link in the URDF becomes one :class:`ConvexB
 
 * a mesh becomes the convex hull of its vertices (a ``coal.Convex``) — the geometry MuJoCo's
   contacts use too, since MuJoCo collides a mesh geom through its convex hull;
-* a primitive (box, sphere, cylinder, capsule, cone) stays the coal primitive it is.
+* a primitive (sphere, cylinder, capsule, cone) stays the coal primitive it is; a box becomes
+  the ``coal.Convex`` of its corners (:func:`box_convex`: coal's box support is not stateless).
 
 The hull is computed with ``scipy.spatial.ConvexHull`` (the coal wheel is built without qhull,
 so ``BVHModel.buildConvexHull`` is not available) and its vertices are re-centred on the
@@ -22,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ConvexBody", "coal_convex", "convex_bodies"]
+__all__ = ["ConvexBody", "box_convex", "coal_convex", "convex_bodies"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,8 +80,8 @@ def _convex_shape(coal, geometry, name: str):
     """(shape, offset of its new origin in the old frame, bounding radius, vertices, keep)."""
     if isinstance(geometry, coal.Box):
         half = np.array(geometry.halfSide, dtype=float)
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
-        return coal.Box(*(2.0 * half)), np.zeros(3), float(np.linalg.norm(half)), signs * half, ()
+        shape, corners, keep = box_convex(half)
+        return shape, np.zeros(3), float(np.linalg.norm(half)), corners, keep
     if isinstance(geometry, coal.Sphere):
         return coal.Sphere(geometry.radius), np.zeros(3), float(geometry.radius), None, ()
     if isinstance(geometry, (coal.Capsule, coal.Cylinder, coal.Cone)):
@@ -95,6 +96,23 @@ def _convex_shape(coal, geometry, name: str):
         raise TypeError(f"collision geometry {name!r} of type {type(geometry).__name__}: no convex form")
     shape, offset, radius, extreme, keep = convex_hull_shape(points, name)
     return shape, offset, radius, extreme, keep
+
+
+def box_convex(half: np.ndarray):
+    """A box of half sides ``half`` [m] (3,) about its centre as a ``coal.Convex`` of its 8
+    corners. Returns (shape, corners (8, 3), the coal containers to keep alive with the shape).
+
+    Not a ``coal.Box``: coal 3.0's box support function keeps a function-local static set by
+    the first call in the process (``static const inflate = (dir.array() == 0).any() ? 1 + 1e-10
+    : 1``, src/narrowphase/support_functions.cpp), so every later box distance (1e-11 m apart)
+    depended on which query the process happened to run first, and a controller's run on what
+    ran before it. The hull of the corners is the same solid with a stateless support."""
+    from scipy.spatial import ConvexHull
+
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    corners = signs * np.asarray(half, dtype=float)
+    shape, extreme, keep = coal_convex(corners, ConvexHull(corners))
+    return shape, extreme, keep
 
 
 def convex_hull_shape(points: np.ndarray, name: str = "points"):
