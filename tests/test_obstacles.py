@@ -351,3 +351,24 @@ def test_convex_distances_equal_mujocos_on_random_poses(robot, request):
             assert bound[j] <= ours[j] + 1e-9
     assert compared >= 200 and separated >= 200
     assert worst <= 1e-6
+
+
+def test_obstacles_pickle_to_equal_obstacles():
+    """A scenario's obstacles cross to the pendant's loop process (multiprocessing pickles
+    them): each comes back with the same vertices, bounding box and distances."""
+    import pickle
+
+    from leadthrough.io.robot_files import load_robot
+
+    obstacles = [BoxObstacle([0.5, 0.1, 0.3], [0.2, 0.1, 0.3], rotation=[0.1, 0.2, 0.3]),
+                 ConvexObstacle(np.random.default_rng(0).normal(size=(12, 3)) * 0.1 + [0.4, -0.3, 0.5]),
+                 PointObstacle([0.3, 0.3, 0.8])]
+    again = pickle.loads(pickle.dumps(obstacles))
+    panda = load_robot("panda")
+    segments = panda.capsule_segments(panda.home)
+    for a, b in zip(obstacles, again):
+        assert type(a) is type(b) and np.array_equal(a.vertices, b.vertices)
+        assert all(np.array_equal(x, y) for x, y in zip(a.bounding_box, b.bounding_box))
+    d_a = DistanceQuery(panda, obstacles).compute(segments).distance.copy()
+    d_b = DistanceQuery(panda, again).compute(segments).distance
+    assert np.array_equal(d_a, d_b) and np.isfinite(d_a).all()

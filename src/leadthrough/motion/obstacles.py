@@ -103,6 +103,7 @@ class BoxObstacle(Obstacle):
         signs = np.array([[sx, sy, sz] for sx in (-1.0, 1.0) for sy in (-1.0, 1.0)
                           for sz in (-1.0, 1.0)])
         corners = center + (signs * half) @ rot.T
+        self._arguments = (center, size, None if rotation is None else np.array(rotation, dtype=float))
         geometry, _, self._coal_containers = box_convex(half)  # not a coal.Box: see box_convex
         transform = coal.Transform3s(rot, center)
         super().__init__(corners, geometry, transform)
@@ -117,6 +118,9 @@ class BoxObstacle(Obstacle):
         if not np.allclose(self.rotation, np.eye(3)):
             box["rotation"] = self.rotation.tolist()
         return {"box": box}
+
+    def __reduce__(self):  # rebuilt from its data: coal's containers do not pickle
+        return (BoxObstacle, self._arguments)
 
     def __repr__(self) -> str:
         rot = "" if np.allclose(self.rotation, np.eye(3)) else ", rotated"
@@ -134,12 +138,16 @@ class ConvexObstacle(Obstacle):
 
     def __init__(self, vertices, *, field: str = "vertices"):
         points = _points(field, vertices)
+        self._arguments = (points.copy(),)
         geometry, extreme, keep = coal_convex(points, _hull(field, vertices, points))
         super().__init__(extreme, geometry, coal.Transform3s())
         self._coal_containers = keep  # keep the coal containers alive with the geometry
 
     def to_dict(self) -> dict[str, Any]:
         return {"vertices": self.vertices.tolist()}
+
+    def __reduce__(self):  # rebuilt from its data: coal's containers do not pickle
+        return (ConvexObstacle, self._arguments)
 
     def __repr__(self) -> str:
         return f"ConvexObstacle({len(self.vertices)} vertices)"
