@@ -26,7 +26,8 @@ from leadthrough.errors import ConfigError
 from leadthrough.io.qp_recording import QPRecorder, load_recorded
 from leadthrough.motion import MotionStatus
 from leadthrough.motion.braking_qp import BrakingQP
-from leadthrough.motion.native_qp import NativeBrakingQP, NativeMotionQP, NativeRelaxedMotionQP
+from leadthrough.motion.native_qp import NativeBrakingQP, NativeMotionQP, NativeRedundancyQP, NativeRelaxedMotionQP
+from leadthrough.motion.redundancy_qp import RedundancyQP
 from leadthrough.motion.obstacles import BoxObstacle
 from leadthrough.qp import QP, QPStatus, make_backend
 from leadthrough.qp.native import NativeDaqpBackend, NativeQP
@@ -181,6 +182,27 @@ def test_lockstep_through_a_box_agrees(panda):
 def test_lockstep_beside_the_elbow_agrees(panda):
     box = BoxObstacle(center=[0.22, -0.21, 0.64], size=[0.2, 0.1, 0.3])
     lockstep(panda, [6.0] * 300, 0, obstacles=[box], formulation="vertex")
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), scale=st.floats(-0.5, 1.5))
+def test_the_pull_to_the_rest_posture_is_scaled_alike(seed, scale):
+    """(27)'s pull K_rest (q_rest - q) times the controller's pull share, clipped into [0, 1]."""
+    rng = np.random.default_rng(seed)
+    n = 7
+    J = rng.normal(size=(6, n))
+    q, qd, q_rest = rng.uniform(-1, 1, n), rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)
+    u0 = rng.uniform(-1, 1, n)
+    lo, hi = u0 - rng.uniform(0.1, 5, n), u0 + rng.uniform(0.1, 5, n)
+    qps = [RedundancyQP(n, DT, 0, "daqp"), NativeRedundancyQP(n, DT, 0)]
+    for rq in qps:
+        rq.set_rest_posture(q_rest, 5.0)
+        rq.set_pull_scale(scale)
+    assert qps[1].pull_scale == qps[0].pull_scale == min(max(scale, 0.0), 1.0)
+    py, nat = (rq.solve(J, q, qd, u0, lo, hi, None, None) for rq in qps)
+    assert nat.status == py.status == QPStatus.OPTIMAL
+    np.testing.assert_allclose(nat.x, py.x, atol=X_TOL / DT, rtol=0.0)
+    np.testing.assert_allclose(qps[1].qp.g, qps[0].qp.g, atol=1e-12, rtol=0.0)
 
 
 def stage_pair(panda):

@@ -205,6 +205,8 @@ void bind_qp(nb::module_& m) {
              if (q_rest.has_value()) need_size(*q_rest, r.n, "q_rest");
              r.set_rest_posture(data_or_null(q_rest), gain);
            }, "q_rest"_a.none(), "gain"_a)
+      .def("set_pull_scale", &RedundancyQP::set_pull_scale, "scale"_a)
+      .def_ro("pull_scale", &RedundancyQP::pull_scale)
       .def("reset_warm_start", &RedundancyQP::reset_warm_start)
       .def("solve", [](RedundancyQP& r, In2 J_next, In1 q, In1 qd, In1 u0, In1 u_lower, In1 u_upper, Rows obstacle_A,
                        Limits obstacle_b) -> const QPSolution& {

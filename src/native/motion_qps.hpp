@@ -116,6 +116,7 @@ class RedundancyQP {
  public:
   RedundancyQP(int n, double dt, int max_obstacle_rows);
   void set_rest_posture(const double* q_rest, double gain);  // q_rest nullptr: none
+  void set_pull_scale(double scale);                          // clipped into [0, 1]
   void reset_warm_start() { has_warm_ = false; }
   const QPSolution& solve(const double* J_next, const double* q, const double* qd, const double* u0,
                           const double* u_lower, const double* u_upper, const double* obstacle_A,
@@ -126,6 +127,7 @@ class RedundancyQP {
   std::vector<double> q_rest;
   bool has_rest = false;
   double rest_gain = 0.0;
+  double pull_scale = 1.0;
 
  private:
   DaqpBackend solver_;

@@ -1,4 +1,5 @@
 // redundancy_qp.py: eq. (27) as corrected in design.md, with the pull to the rest posture.
+#include <algorithm>
 #include <limits>
 #include <utility>
 
@@ -23,15 +24,18 @@ void RedundancyQP::set_rest_posture(const double* rest, double gain) {
   rest_gain = gain;
 }
 
+void RedundancyQP::set_pull_scale(double scale) { pull_scale = std::min(std::max(scale, 0.0), 1.0); }
+
 const QPSolution& RedundancyQP::solve(const double* J_next, const double* q, const double* qd, const double* u0,
                                       const double* u_lower, const double* u_upper, const double* obstacle_A,
                                       const double* obstacle_b, int m_obs) {
   qp.set_rows(6 + m_obs);
   for (int j = 0; j < n; ++j) qp.g[j] = qd[j];
-  if (rest_gain != 0.0 && has_rest) {
+  const double gain = rest_gain * pull_scale;
+  if (gain != 0.0 && has_rest) {
     for (int j = 0; j < n; ++j) {
       pull_[j] = q_rest[j] - q[j];
-      pull_[j] *= rest_gain;
+      pull_[j] *= gain;
       qp.g[j] -= pull_[j];
     }
   }

@@ -137,6 +137,11 @@ class NativeRedundancyQP:
         self.rest_gain = float(gain)
         self._core.set_rest_posture(self.q_rest, self.rest_gain)
 
+    def set_pull_scale(self, scale: float) -> None:
+        self._core.set_pull_scale(float(scale))
+
+    pull_scale = property(lambda self: self._core.pull_scale)
+
     def reset_warm_start(self) -> None:
         self._core.reset_warm_start()
 
