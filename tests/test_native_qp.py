@@ -153,6 +153,13 @@ def assert_same_qp(nat: QP, py: QP, tol=1e-12):
         np.testing.assert_allclose(getattr(nat, name), getattr(py, name), atol=tol, rtol=tol, err_msg=name)
 
 
+# [rad] roll-pitch-yaw of the lockstep boxes: a box face exactly parallel to a link face or
+# capsule of the axis-aligned home pose has no unique witness point, and rounding (1e-16 in
+# the kinematics) moves it along the face (the row's A by ~1e-5 on convex links, ~1e-8 on
+# capsules, at cycle 24 of the first case): a generic pose has one
+GENERIC_TILT = (0.03, -0.02, 0.05)
+
+
 def lockstep(panda, pushes, axis, **kwargs):
     """A Python and a native KinematicLoop driven alike; checks every cycle's QPs and result."""
     loops = [KinematicLoop(panda, panda.home, backend=b, **kwargs) for b in ("python", "native")]
@@ -174,14 +181,14 @@ def lockstep(panda, pushes, axis, **kwargs):
 def test_lockstep_through_a_box_agrees(panda):
     """Down into a table under the tool (its rows become active), then up and along."""
     tcp = panda.tcp_pose(panda.home).position
-    box = BoxObstacle(center=tcp + [0.0, 0.0, -0.25], size=[0.4, 0.4, 0.1])
+    box = BoxObstacle(center=tcp + [0.0, 0.0, -0.25], size=[0.4, 0.4, 0.1], rotation=GENERIC_TILT)
     loops, _ = lockstep(panda, [-30.0] * 500 + [0.0] * 50, 2, obstacles=[box], rest_gain=0.5)
     assert loops[0].min_distance < 0.06
 
 
 def test_lockstep_beside_the_elbow_agrees(panda):
-    box = BoxObstacle(center=[0.22, -0.21, 0.64], size=[0.2, 0.1, 0.3])
-    lockstep(panda, [6.0] * 300, 0, obstacles=[box], formulation="vertex")
+    box = BoxObstacle(center=[0.22, -0.21, 0.64], size=[0.2, 0.1, 0.3], rotation=GENERIC_TILT)
+    lockstep(panda, [6.0] * 300, 0, obstacles=[box], formulation="vertex", geometry="capsules")
 
 
 @settings(max_examples=60, deadline=None)
