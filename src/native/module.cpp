@@ -16,6 +16,8 @@ namespace nb = nanobind;
 using namespace nb::literals;
 using namespace leadthrough;
 
+void bind_blocks(nb::module_& m);   // bind_blocks.cpp: admittance, joint bounds, references, kinematics
+
 using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Out1 = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
 
@@ -26,6 +28,7 @@ template <class T> T& self_of(nb::handle h) { return nb::cast<T&>(h); }
 
 NB_MODULE(_native, m) {
   m.doc() = "The compiled real-time core of leadthrough (issue 15).";
+  bind_blocks(m);
 
   m.def("allocations_counted", &allocations_counted,
         "Heap allocations made inside the native cycles (counting scopes) since the last reset.");

@@ -94,10 +94,15 @@ class LeadThroughController:
             self.voting = VotingSystem(cfg.voting)
             self.fsm = AxisStateMachine()
         adm = cfg.admittance
-        self.translation = TranslationAdmittance(adm.mass, adm.damping, dt=dt)
-        self.rotation = RotationAdmittance(adm.inertia, adm.rot_damping, dt=dt)
-        self.plain = PlainAdmittance6D(adm.mass, adm.damping, adm.inertia, adm.rot_damping, dt=dt)
-        self.motion = MotionStage(model, dt, cfg.motion, cfg.safety, tuple(obstacles), recorder=recorder)
+        translation, rotation, plain = TranslationAdmittance, RotationAdmittance, PlainAdmittance6D
+        if cfg.backend == "native":
+            from ..guidance.native import ADMITTANCES
+            translation, rotation, plain = ADMITTANCES
+        self.translation = translation(adm.mass, adm.damping, dt=dt)
+        self.rotation = rotation(adm.inertia, adm.rot_damping, dt=dt)
+        self.plain = plain(adm.mass, adm.damping, adm.inertia, adm.rot_damping, dt=dt)
+        self.motion = MotionStage(model, dt, cfg.motion, cfg.safety, tuple(obstacles), recorder=recorder,
+                                  backend=cfg.backend)
         self.kin = self.motion.kin
         self.references = self.motion.references
         self.rest_posture = None

@@ -86,14 +86,22 @@ class MotionStage:
             (default: ``config.joint_speed_share`` of the model's velocity limits, its
             acceleration limits).
         recorder: optional QPRecorder receiving every QP solved.
+        backend: ``"python"`` or ``"native"``: the kinematics, joint bounds and references of
+            the compiled core (``motion/native.py``), with the same interfaces.
 
     Use: :meth:`reset` with the start state, then :meth:`step` every cycle with the task.
     """
 
     def __init__(self, model: RobotModel, dt: float, config: MotionConfig | None = None,
                  safety: SafetyConfig | None = None, obstacles: tuple[Obstacle, ...] = (), *,
-                 velocity_limits=None, acceleration_limits=None, recorder=None):
+                 velocity_limits=None, acceleration_limits=None, recorder=None, backend: str = "python"):
         self.model = model
+        self.backend = backend
+        Kinematics, Bounds, References = ReferenceKinematics, JointAccelerationBounds, ReferenceIntegrator
+        if backend == "native":  # the compiled blocks, same interfaces (tests/test_native_*.py)
+            from .native import NativeJointAccelerationBounds as Bounds
+            from .native import NativeReferenceIntegrator as References
+            from .native import NativeReferenceKinematics as Kinematics
         self.n = n = model.n
         self.dt = dt
         self.config = config = config or MotionConfig()
@@ -103,9 +111,9 @@ class MotionStage:
                        else np.asarray(velocity_limits, dtype=float))
         self.qdd_max = np.asarray(model.qdd_max if acceleration_limits is None else acceleration_limits,
                                   dtype=float)
-        self.kin = ReferenceKinematics(model)
-        self.bounds = JointAccelerationBounds(model.q_min, model.q_max, self.qd_max, self.qdd_max, dt,
-                                              position_margin=config.joint_margin)
+        self.kin = Kinematics(model)
+        self.bounds = Bounds(model.q_min, model.q_max, self.qd_max, self.qdd_max, dt,
+                             position_margin=config.joint_margin)
         self.safety = (SafetyConstraints(model, obstacles, safety.clearance, safety.braking_time, dt,
                                          formulation=safety.obstacle_rows,
                                          activation_distance=safety.activation_distance,
@@ -117,7 +125,7 @@ class MotionStage:
         self.redundancy = RedundancyQP(n, dt, max_rows, config.qp_backend, recorder) if n > 6 else None
         self.braking = BrakingQP(n, dt, max_rows, config.qp_backend, recorder)
         self.cap = AxisSpeedCap(self.bounds.q_min_inner, self.bounds.q_max_inner, self.qd_max, self.qdd_max, dt)
-        self.references = ReferenceIntegrator(n, dt)
+        self.references = References(n, dt)
         self.result = MotionResult(u=np.zeros(n))
         self._redundancy_b = np.zeros(max_rows)
         self._no_rows = (None, None)
