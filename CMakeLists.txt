@@ -36,6 +36,7 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE
   src/native/supervisor.cpp
   src/native/alloc_counter.cpp
   src/native/admittance.cpp src/native/joint_bounds.cpp src/native/references.cpp src/native/kinematics.cpp
+  src/native/axis_speed_cap.cpp src/native/task.cpp
   src/native/bind_blocks.cpp)
 target_include_directories(_native SYSTEM PRIVATE ${PINOCCHIO_INCLUDE_DIR} ${EIGEN3_INCLUDE_DIR} ${BOOST_INCLUDE_DIR})
 # what pinocchio's CMake target would define (pinocchioTargets.cmake), minus template instantiation

@@ -1,8 +1,8 @@
 """Per-call time of the native blocks against the Python ones (issue 15), side by side.
 
 For each block ported to C++ (admittance filters, joint bounds, references, reference
-kinematics) both versions are fed the same inputs, N calls each, interleaved in rounds so
-that both see the same machine load; the median over rounds of the mean time per call is
+kinematics, axis speed cap, axis task) both versions are fed the same inputs, N calls each,
+interleaved in rounds so that both see the same machine load; the median over rounds of the mean time per call is
 printed, [us], with the ratio. The calls are the adapters' public methods, as the controller
 and the motion stage make them (the Python-call overhead of the adapter is included).
 Measures only; nothing is asserted.
@@ -23,10 +23,13 @@ from leadthrough.guidance.admittance import PlainAdmittance6D, RotationAdmittanc
 from leadthrough.guidance.native import (NativePlainAdmittance6D, NativeRotationAdmittance,
                                          NativeTranslationAdmittance)
 from leadthrough.io.robot_files import load_robot
+from leadthrough.motion.axis_speed_cap import AxisSpeedCap
 from leadthrough.motion.joint_bounds import JointAccelerationBounds
 from leadthrough.motion.kinematics import ReferenceKinematics
-from leadthrough.motion.native import (NativeJointAccelerationBounds, NativeReferenceIntegrator,
-                                       NativeReferenceKinematics)
+from leadthrough.motion.native import (NativeAxisSpeedCap, NativeAxisTask, NativeJointAccelerationBounds,
+                                       NativeReferenceIntegrator, NativeReferenceKinematics)
+from leadthrough.motion.task import AxisTask
+from leadthrough.motion.task_target import TaskTarget
 from leadthrough.motion.references import ReferenceIntegrator
 
 
@@ -95,6 +98,36 @@ def _cases(model, calls: int):
 
     cases.append((f"ReferenceKinematics.update ({len(model.capsule_frame_ids)} capsules)",
                   *pair(lambda: ReferenceKinematics(model), lambda: NativeReferenceKinematics(model), kinematics)))
+
+    reference = ReferenceKinematics(model)
+    reference.update(q, qd)
+    J = reference.J.copy()
+    task = TaskTarget()
+    task.gamma[0] = 1.0
+    task.sigma_dot = task.sigma_dot_ref = 0.1
+    rows_A = np.ascontiguousarray(rng.normal(0.0, 1.0, (8, n)) + 3.0 * J[0] / np.linalg.norm(J[0]))
+    rows_room = np.full(8, 0.001)
+    cap_args = (model.q_min, model.q_max, model.qd_max, model.qdd_max, dt)
+
+    def cap(c, rows):
+        c.reset()
+        for k in range(calls):
+            task.sigma = 1e-4 * k
+            c.update(J, q, task, 1.0, *rows)
+
+    for label, rows in (("no rows", (None, None)), ("8 rows near", (rows_A, rows_room))):
+        cases.append((f"AxisSpeedCap.update ({label})",
+                      *pair(lambda: AxisSpeedCap(*cap_args), lambda: NativeAxisSpeedCap(*cap_args),
+                            lambda c, rows=rows: cap(c, rows))))
+
+    target = TaskTarget()
+
+    def axis_task(t):
+        t.start(reference.position, reference.rotation, 1, True)
+        for k in range(calls):
+            t.fill(reference, target, 1e-4 * k, 0.1, 1e-4 * (k + 1), 0.1)
+
+    cases.append(("AxisTask.fill (rotation)", *pair(AxisTask, NativeAxisTask, axis_task)))
     return cases
 
 

@@ -1,5 +1,6 @@
-// Bindings of the admittance filters, the joint bounds, the references and the reference
-// kinematics (admittance.hpp, joint_bounds.hpp, references.hpp, kinematics.hpp). The Python
+// Bindings of the admittance filters, the joint bounds, the references, the reference
+// kinematics, the axis speed cap and the axis task (admittance.hpp, joint_bounds.hpp,
+// references.hpp, kinematics.hpp, axis_speed_cap.hpp, task.hpp). The Python
 // adapters (guidance/native.py, motion/native.py) give them the Python blocks' interfaces and
 // check the arguments as those do; arrays are views of the C++ buffers, updated in place.
 #include <stdexcept>
@@ -11,9 +12,11 @@
 
 #include "admittance.hpp"
 #include "alloc_counter.hpp"
+#include "axis_speed_cap.hpp"
 #include "joint_bounds.hpp"
 #include "kinematics.hpp"
 #include "references.hpp"
+#include "task.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -23,6 +26,7 @@ namespace {
 using In = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
 using InInt = nb::ndarray<const int, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Out = nb::ndarray<nb::numpy, double>;
+using Six = nb::ndarray<double, nb::shape<6>, nb::c_contig, nb::device::cpu>;   // a TaskTarget's array, written
 
 // a numpy view of the C++ buffer data (row-major, shape) owned by h
 Out view(double* data, std::initializer_list<size_t> shape, nb::handle h) { return Out(data, shape, h); }
@@ -226,4 +230,77 @@ void bind_blocks(nb::module_& m) {
              if (name == "qd") return view(k.qd.data(), {n}, h);
              throw std::invalid_argument("no array " + name);
            });
+
+  // -- motion/axis_speed_cap.py -------------------------------------------------------------
+  nb::class_<AxisSpeedCap>(m, "AxisSpeedCap")
+      .def("__init__", [](AxisSpeedCap* self, const In& q_min, const In& q_max, const In& qd_max, const In& qdd_max,
+                          double dt) {
+             const std::size_t n = qd_max.size();
+             new (self) AxisSpeedCap(static_cast<int>(n), entries(q_min, n, "q_min"), entries(q_max, n, "q_max"),
+                                     qd_max.data(), entries(qdd_max, n, "qdd_max"), dt);
+           }, "q_min"_a, "q_max"_a, "qd_max"_a, "qdd_max"_a, "dt"_a)
+      .def("reset", &AxisSpeedCap::reset)
+      .def("update", [](AxisSpeedCap& c, const In& J, const In& q, const In& gamma, double sigma, double sigma_dot,
+                        double sigma_dot_ref, double deceleration, const In& rows_A, const In& rows_room) {
+             const std::size_t n = c.n;
+             const double* JJ = entries(J, 6 * n, "J");
+             const double* qq = entries(q, n, "q");
+             const double* gg = entries(gamma, 6, "gamma");
+             int rows = 0;
+             const double* A = nullptr;
+             const double* room = nullptr;
+             if (rows_A.is_valid() && rows_room.is_valid()) {
+               rows = static_cast<int>(rows_room.size());
+               A = entries(rows_A, rows * n, "rows_A");
+               room = rows_room.data();
+             }
+             CountingScope scope;
+             return c.update(JJ, qq, gg, sigma, sigma_dot, sigma_dot_ref, deceleration, rows, A, room);
+           }, "J"_a, "q"_a, "gamma"_a, "sigma"_a, "sigma_dot"_a, "sigma_dot_ref"_a, "deceleration"_a,
+           "rows_A"_a.none(), "rows_room"_a.none())
+      .def_ro("n", &AxisSpeedCap::n)
+      .def_ro("dt", &AxisSpeedCap::dt);
+
+  // -- motion/task.py -----------------------------------------------------------------------
+  nb::class_<AxisTask>(m, "AxisTask")
+      .def(nb::init<>())
+      .def("start", [](AxisTask& t, const In& p0, const In& R0, int axis, bool rotational) {
+             if (axis < 0 || axis > 2) throw std::invalid_argument("axis must be 0, 1 or 2");
+             t.start(entries(p0, 3, "p0"), entries(R0, 9, "R0"), axis, rotational);
+           })
+      .def("hold", [](AxisTask& t, const In& p, const In& R) { t.hold(entries(p, 3, "p"), entries(R, 9, "R")); })
+      .def("fill", [](const AxisTask& t, const In& position, const In& rotation, const In& twist, Six gamma, Six error,
+                      Six error_dot, Six feedforward, double sigma, double sigma_dot) {
+             const double* p = entries(position, 3, "position");
+             const double* R = entries(rotation, 9, "rotation");
+             const double* w = entries(twist, 6, "twist");
+             CountingScope scope;
+             t.fill(p, R, w, TaskArrays{gamma.data(), error.data(), error_dot.data(), feedforward.data()}, sigma,
+                    sigma_dot);
+           }, "position"_a, "rotation"_a, "twist"_a, "gamma"_a.noconvert(), "error"_a.noconvert(),
+           "error_dot"_a.noconvert(), "feedforward"_a.noconvert(), "sigma"_a, "sigma_dot"_a)
+      .def_ro("axis", &AxisTask::axis)
+      .def_ro("rotational", &AxisTask::rotational)
+      .def_ro("active", &AxisTask::active)
+      .def("view", [](nb::handle h, const std::string& name) {
+             auto& t = nb::cast<AxisTask&>(h);
+             if (name == "p0") return view(t.p0.data(), {3}, h);
+             if (name == "R0") return view(t.R0.data(), {3, 3}, h);
+             throw std::invalid_argument("no array " + name);
+           });
+  m.def("fill_pose_task", [](const In& position, const In& rotation, const In& twist, Six gamma, Six error,
+                             Six error_dot, Six feedforward, const In& p_ref, const In& R_ref, const In& twist_ref,
+                             const In& accel_ref) {
+          const double* p = entries(position, 3, "position");
+          const double* R = entries(rotation, 9, "rotation");
+          const double* w = entries(twist, 6, "twist");
+          const double* pr = entries(p_ref, 3, "p_ref");
+          const double* Rr = entries(R_ref, 9, "R_ref");
+          const double* wr = entries(twist_ref, 6, "twist_ref");
+          const double* ar = entries(accel_ref, 6, "accel_ref");
+          CountingScope scope;
+          fill_pose_task(p, R, w, TaskArrays{gamma.data(), error.data(), error_dot.data(), feedforward.data()}, pr, Rr,
+                         wr, ar);
+        }, "position"_a, "rotation"_a, "twist"_a, "gamma"_a.noconvert(), "error"_a.noconvert(),
+        "error_dot"_a.noconvert(), "feedforward"_a.noconvert(), "p_ref"_a, "R_ref"_a, "twist_ref"_a, "accel_ref"_a);
 }

@@ -94,9 +94,10 @@ class LeadThroughController:
             self.voting = VotingSystem(cfg.voting)
             self.fsm = AxisStateMachine()
         adm = cfg.admittance
-        translation, rotation, plain = TranslationAdmittance, RotationAdmittance, PlainAdmittance6D
+        translation, rotation, plain, task = TranslationAdmittance, RotationAdmittance, PlainAdmittance6D, AxisTask
         if cfg.backend == "native":
             from ..guidance.native import ADMITTANCES
+            from ..motion.native import NativeAxisTask as task
             translation, rotation, plain = ADMITTANCES
         self.translation = translation(adm.mass, adm.damping, dt=dt)
         self.rotation = rotation(adm.inertia, adm.rot_damping, dt=dt)
@@ -106,7 +107,7 @@ class LeadThroughController:
         self.kin = self.motion.kin
         self.references = self.motion.references
         self.rest_posture = None
-        self.task = AxisTask()
+        self.task = task()
         self.target = TaskTarget()
         self.command = Command(q_ref=self.references.q, qd_ref=self.references.qd, u=self.references.u,
                                tcp_position=self.kin.position, tcp_rotation=self.kin.rotation)

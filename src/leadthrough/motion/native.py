@@ -1,9 +1,11 @@
 """The motion blocks of the native core (``src/native/joint_bounds.cpp``, ``references.cpp``,
-``kinematics.cpp``): :class:`NativeJointAccelerationBounds`, :class:`NativeReferenceIntegrator`
-and :class:`NativeReferenceKinematics` have the interfaces of the Python blocks
-(``joint_bounds.py``, ``references.py``, ``kinematics.py``), which stay the specification
-(``tests/test_native_joint_bounds.py``, ``test_native_references.py``,
-``test_native_kinematics.py``, ``test_native_equivalence.py``). Their arrays are views of the
+``kinematics.cpp``, ``axis_speed_cap.cpp``, ``task.cpp``): :class:`NativeJointAccelerationBounds`,
+:class:`NativeReferenceIntegrator`, :class:`NativeReferenceKinematics`,
+:class:`NativeAxisSpeedCap`, :class:`NativeAxisTask` and :func:`native_fill_pose_task` have the
+interfaces of the Python blocks (``joint_bounds.py``, ``references.py``, ``kinematics.py``,
+``axis_speed_cap.py``, ``task.py``), which stay the specification
+(``tests/test_native_joint_bounds.py``, ``test_native_kinematics.py``,
+``test_native_axis_speed_cap.py``, ``test_native_task.py``, ``test_native_equivalence.py``). Their arrays are views of the
 C++ buffers, updated in place, like the Python blocks' reused arrays.
 
 The obstacle rows (``safety_rows.py``) still read the kinematics' Pinocchio ``data``:
@@ -18,6 +20,7 @@ import pinocchio as pin
 
 from ..robot.model import RobotModel
 from ..robot.native import NativeRobot, load_native
+from .task_target import TaskTarget
 
 _floats = np.ascontiguousarray
 
@@ -126,3 +129,77 @@ class NativeReferenceKinematics:
             pin.updateFramePlacement(self.pin_model, self._data, self.tcp)
             self._data_fresh = True
         return self._data
+
+
+class NativeAxisSpeedCap:
+    """Same arguments and methods as AxisSpeedCap."""
+
+    def __init__(self, q_min, q_max, qd_max, qdd_max, dt: float = 0.004):
+        qd_max = np.asarray(qd_max, dtype=float).reshape(-1)
+        n = qd_max.size
+
+        def vec(x):
+            return _floats(np.broadcast_to(np.asarray(x, dtype=float), (n,)), dtype=float)
+
+        self.dt = float(dt)
+        self.q_min, self.q_max = vec(q_min), vec(q_max)
+        self._core = load_native().AxisSpeedCap(self.q_min, self.q_max, _floats(qd_max), vec(qdd_max), self.dt)
+        self.reset = self._core.reset
+
+    def update(self, J: np.ndarray, q: np.ndarray, task: TaskTarget, deceleration: float,
+               rows_A: np.ndarray | None = None, rows_room: np.ndarray | None = None) -> float:
+        if rows_A is None or rows_room is None:
+            rows_A = rows_room = None
+        args = (J, q, task.gamma, float(task.sigma), float(task.sigma_dot), float(task.sigma_dot_ref),
+                float(deceleration), rows_A, rows_room)
+        try:
+            return self._core.update(*args)
+        except TypeError:  # not contiguous float64 arrays
+            f = [a if a is None or isinstance(a, float) else np.ascontiguousarray(a, dtype=float) for a in args]
+            return self._core.update(*f)
+
+
+class NativeAxisTask:
+    """Same attributes and methods as AxisTask (eq. 26b); fills the Python TaskTarget's arrays."""
+
+    def __init__(self):
+        self._core = core = load_native().AxisTask()
+        self.p0 = core.view("p0")
+        self.R0 = core.view("R0")
+
+    axis = property(lambda self: self._core.axis)
+    rotational = property(lambda self: self._core.rotational)
+    active = property(lambda self: self._core.active)
+
+    def start(self, p0: np.ndarray, R0: np.ndarray, axis: int, rotational: bool) -> None:
+        _call(lambda p, R: self._core.start(p, R, int(axis), bool(rotational)), p0, R0)
+
+    def hold(self, p: np.ndarray, R: np.ndarray) -> None:
+        _call(self._core.hold, p, R)
+
+    def fill(self, kin, target: TaskTarget, sigma: float, sigma_dot: float, sigma_ref: float,
+             sigma_dot_ref: float) -> TaskTarget:
+        core = self._core
+        core.fill(kin.position, kin.rotation, kin.twist, target.gamma, target.error, target.error_dot,
+                  target.feedforward, float(sigma), float(sigma_dot))
+        if core.active:
+            target.rotational = core.rotational
+            target.sigma = sigma
+            target.sigma_dot = sigma_dot
+            target.sigma_ref = sigma_ref
+            target.sigma_dot_ref = sigma_dot_ref
+        else:
+            target.rotational = False
+            target.sigma = target.sigma_dot = target.sigma_ref = target.sigma_dot_ref = 0.0
+        return target
+
+
+def native_fill_pose_task(kin, target: TaskTarget, p_ref: np.ndarray, R_ref: np.ndarray,
+                          twist_ref: np.ndarray, accel_ref: np.ndarray) -> TaskTarget:
+    """fill_pose_task (plain mode) in the native core."""
+    _call(lambda p, R, w, a: load_native().fill_pose_task(kin.position, kin.rotation, kin.twist, target.gamma,
+                                                          target.error, target.error_dot, target.feedforward,
+                                                          p, R, w, a), p_ref, R_ref, twist_ref, accel_ref)
+    target.rotational = False
+    target.sigma = target.sigma_dot = target.sigma_ref = target.sigma_dot_ref = 0.0
+    return target

@@ -97,8 +97,10 @@ class MotionStage:
                  velocity_limits=None, acceleration_limits=None, recorder=None, backend: str = "python"):
         self.model = model
         self.backend = backend
-        Kinematics, Bounds, References = ReferenceKinematics, JointAccelerationBounds, ReferenceIntegrator
+        Kinematics, Bounds, Cap = ReferenceKinematics, JointAccelerationBounds, AxisSpeedCap
+        References = ReferenceIntegrator
         if backend == "native":  # the compiled blocks, same interfaces (tests/test_native_*.py)
+            from .native import NativeAxisSpeedCap as Cap
             from .native import NativeJointAccelerationBounds as Bounds
             from .native import NativeReferenceIntegrator as References
             from .native import NativeReferenceKinematics as Kinematics
@@ -124,7 +126,7 @@ class MotionStage:
         self.relaxed = RelaxedMotionQP(n, TASK_ROWS + max_rows, config.qp_backend, recorder)
         self.redundancy = RedundancyQP(n, dt, max_rows, config.qp_backend, recorder) if n > 6 else None
         self.braking = BrakingQP(n, dt, max_rows, config.qp_backend, recorder)
-        self.cap = AxisSpeedCap(self.bounds.q_min_inner, self.bounds.q_max_inner, self.qd_max, self.qdd_max, dt)
+        self.cap = Cap(self.bounds.q_min_inner, self.bounds.q_max_inner, self.qd_max, self.qdd_max, dt)
         self.references = References(n, dt)
         self.result = MotionResult(u=np.zeros(n))
         self._redundancy_b = np.zeros(max_rows)

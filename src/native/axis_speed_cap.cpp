@@ -1,0 +1,154 @@
+#include "axis_speed_cap.hpp"
+
+#include <cmath>
+#include <limits>
+
+namespace leadthrough {
+
+namespace {
+constexpr double INF = std::numeric_limits<double>::infinity();
+// numpy's maximum and minimum: a NaN in either argument gives NaN
+inline double np_max(double a, double b) { return std::isnan(a) || std::isnan(b) ? std::nan("") : (a >= b ? a : b); }
+inline double np_min(double a, double b) { return std::isnan(a) || std::isnan(b) ? std::nan("") : (a <= b ? a : b); }
+// ndarray.min(): NaN if any entry is NaN
+inline double np_min_of(const Eigen::VectorXd& v) {
+  double m = INF;
+  for (Eigen::Index i = 0; i < v.size(); ++i) m = np_min(m, v[i]);
+  return m;
+}
+// Python's min(a, b)
+inline double py_min(double a, double b) { return b < a ? b : a; }
+// dposv (OpenBLAS's potrf, as scipy calls it) fails on a pivot <= 0 and lets a NaN through, as Eigen's LLT
+template <class L> bool cholesky_ok(const L& llt) { return llt.info() == Eigen::Success; }
+}  // namespace
+
+AxisSpeedCap::AxisSpeedCap(int n_, const double* q_min_, const double* q_max_, const double* qd_max,
+                           const double* qdd_max, double dt_)
+    : n(n_), dt(dt_), llt_(n_) {
+  q_min = Eigen::Map<const Eigen::VectorXd>(q_min_, n);
+  q_max = Eigen::Map<const Eigen::VectorXd>(q_max_, n);
+  qd_share_ = AXIS_SPEED_SHARE * Eigen::Map<const Eigen::VectorXd>(qd_max, n);
+  qdd_share_ = AXIS_SPEED_SHARE * Eigen::Map<const Eigen::VectorXd>(qdd_max, n);
+  for (Eigen::VectorXd* v : {&w_, &last_w_, &dw_, &absw_, &cap_, &room_, &decel_, &rhs_, &x_, &w_held_, &c_})
+    v->setZero(n);
+  JJt_.setZero();
+  x6_.setZero();
+  residual_.setZero();
+  normal_.setZero(n, n);
+  llt_.compute(Eigen::MatrixXd::Identity(n, n));   // sizes its workspace here, not in the cycle
+}
+
+double AxisSpeedCap::update(const double* J_, const double* q, const double* gamma_, double sigma,
+                            double sigma_dot, double sigma_dot_ref, double deceleration, int rows,
+                            const double* rows_A, const double* rows_room) {
+  const Eigen::Map<const RowMat6X> J(J_, 6, n);
+  const Eigen::Map<const Eigen::Matrix<double, 6, 1>> gamma_map(gamma_);
+  const Eigen::Matrix<double, 6, 1> gamma = gamma_map;
+  JJt_.noalias() = J * J.transpose();
+  JJt_.diagonal().array() += 1e-10;
+  llt6_.compute(JJt_);   // (J J^T)^-1 Gamma, J J^T symmetric positive
+  if (!cholesky_ok(llt6_)) return 0.0;
+  x6_ = llt6_.solve(gamma);
+  w_.noalias() = J.transpose() * x6_;
+  const double direction = sigma_dot_ref != 0.0 ? sigma_dot_ref : sigma_dot;
+  double limit = joint_cap(w_, q, direction, deceleration);
+  if (rows_A != nullptr && rows > 0) {
+    // near obstacles: either w at the speed the blocking rows' dampers allow, or the motion
+    // that keeps those rows at its own joint cap, whichever is faster
+    const double row_cap = constrained_motion(J, gamma, w_, rows, rows_A, rows_room, direction < 0.0 ? -1.0 : 1.0);
+    if (row_cap < limit) {
+      const double held_cap = has_held_ ? joint_cap(w_held_, q, direction, deceleration) : 0.0;
+      if (held_cap > row_cap) {
+        w_ = w_held_;
+        limit = held_cap;
+      } else {
+        limit = row_cap;
+      }
+    }
+  }
+  const double ds = sigma - last_sigma_;
+  const bool moved = std::fabs(ds) > 1e-7;
+  if (has_last_w_ && moved) {
+    for (int i = 0; i < n; ++i) {
+      double c = std::fabs(w_[i] - last_w_[i]);
+      c /= std::fabs(ds);
+      c += 1e-300;
+      dw_[i] = qdd_share_[i] / c;
+    }
+    limit = py_min(limit, std::sqrt(np_min_of(dw_)));
+  }
+  if (moved || !has_last_w_) {
+    last_w_ = w_;
+    last_sigma_ = sigma;
+    has_last_w_ = true;
+  }
+  return limit;
+}
+
+double AxisSpeedCap::joint_cap(const Eigen::VectorXd& w, const double* q, double direction, double deceleration) {
+  for (int i = 0; i < n; ++i) {
+    const double absw = std::fabs(w[i]) + 1e-300;   // a joint the axis does not move has no limit
+    double cap = qd_share_[i];
+    if (direction != 0.0) {
+      // room to the limit each joint is heading for, and the speed that still stops there
+      const bool heading_up = (w[i] > 0.0) == (direction > 0.0);
+      double room = heading_up ? q_max[i] - q[i] : q[i] - q_min[i];
+      room = np_max(room, 0.0);
+      const double decel = np_min(absw * deceleration, qdd_share_[i]);
+      room *= decel;
+      room *= 2.0;
+      cap = np_min(cap, std::sqrt(room));   // (continuous joints: inf room, no effect)
+    }
+    cap_[i] = cap / absw;
+  }
+  return np_min_of(cap_);
+}
+
+double AxisSpeedCap::constrained_motion(const Eigen::Map<const RowMat6X>& J, const Eigen::Matrix<double, 6, 1>& gamma,
+                                        const Eigen::VectorXd& w, int rows, const double* rows_A,
+                                        const double* rows_room, double sign) {
+  has_held_ = false;
+  const double w_norm = std::sqrt(w.squaredNorm());
+  double row_cap = INF;
+  int hits = 0;
+  normal_.noalias() = J.transpose() * J;
+  for (int r = 0; r < rows; ++r) {
+    if (!(rows_room[r] < ROW_ROOM)) continue;   // only the rows with almost no room
+    const Eigen::Map<const Eigen::VectorXd> a(rows_A + static_cast<std::ptrdiff_t>(r) * n, n);
+    const double approach = a.dot(w) * sign;
+    const double scale = std::sqrt(a.squaredNorm()) + 1e-300;
+    if (!(approach > 1e-9 * scale * w_norm)) continue;
+    // row: (A / dt) qd <= room, qd = w sd  ->  sd <= room dt / (A w)
+    row_cap = np_min(row_cap, rows_room[r] / approach);
+    c_ = a / scale;   // unit row: c w = 0 to hold
+    normal_.noalias() += c_ * c_.transpose();
+    ++hits;
+  }
+  if (hits == 0) return INF;
+  row_cap *= dt;
+  normal_.diagonal().array() += ROW_DAMPING;
+  rhs_.noalias() = J.transpose() * gamma;
+  llt_.compute(normal_);
+  if (cholesky_ok(llt_)) {
+    x_ = llt_.solve(rhs_);
+    residual_.noalias() = J * x_;
+    residual_ -= gamma;
+    double held = 0.0;   // |C x|^2, streamed over the same rows
+    for (int r = 0; r < rows; ++r) {
+      if (!(rows_room[r] < ROW_ROOM)) continue;
+      const Eigen::Map<const Eigen::VectorXd> a(rows_A + static_cast<std::ptrdiff_t>(r) * n, n);
+      const double approach = a.dot(w) * sign;
+      const double scale = std::sqrt(a.squaredNorm()) + 1e-300;
+      if (!(approach > 1e-9 * scale * w_norm)) continue;
+      const double cx = a.dot(x_) / scale;
+      held += cx * cx;
+    }
+    if (std::sqrt(residual_.squaredNorm()) + std::sqrt(held) < ROW_CONFLICT) {
+      w_held_ = x_;
+      has_held_ = true;
+    }
+  }
+  return row_cap;
+}
+
+}  // namespace leadthrough
