@@ -146,12 +146,19 @@ def test_the_same_errors_and_interfaces():
         a = cls(dt=0.004)
         with pytest.raises(RuntimeError, match="before start"):
             a.update(1.0)
+        if cls is NativeRotationAdmittance:   # (the Python block fails on the missing axis)
+            with pytest.raises(RuntimeError, match="before start"):
+                a.overwrite_from_orientation(np.eye(3), np.zeros(3))
+            a.overwrite(0.5, 0.0)             # the filter only: nothing published yet
+            assert a.theta == 0.5 and np.array_equal(a.R_ref, np.eye(3))
         with pytest.raises(ValueError, match="must be 0, 1 or 2"):
             a.start(np.eye(3), 3)
         a.start(np.eye(3), 2)
         with pytest.raises(ValueError):
             a.R_ref[0, 0] = 2.0   # read-only views
     assert messages[0] == messages[1]
+    with pytest.raises(RuntimeError, match="before start"):
+        NativeTranslationAdmittance(dt=0.004).overwrite_from_position(np.zeros(3), np.zeros(3))
 
 
 def test_native_admittance_cycles_allocate_nothing():

@@ -65,6 +65,8 @@ def _rows(rng, n, w_like, count, blocking):
     return np.ascontiguousarray(A), room
 
 
+# deceleration 0 with a continuous joint (my_arm's first): inf room * 0 = NaN caps in both
+@pytest.mark.filterwarnings("ignore:invalid value encountered:RuntimeWarning")
 @pytest.mark.parametrize("robot", ["panda", "ur5", "my_arm"])
 def test_cap_matches_on_random_sequences(robot, request):
     model = request.getfixturevalue(robot)

@@ -62,12 +62,14 @@ void TranslationAdmittance::update(double mu_prj) {
 }
 
 void TranslationAdmittance::overwrite_from_position(const double* p_cmd, const double* v_cmd) {
+  if (axis < 0) return;   // before start() (the adapter raises)
   const int i = axis;
   filter.overwrite(p_cmd[i] - p0_[i], v_cmd[i]);
   publish();
 }
 
 void TranslationAdmittance::publish() {
+  if (axis < 0) return;
   const int i = axis;
   p_ref = p0_;
   p_ref[i] += filter.sigma;
@@ -98,6 +100,7 @@ void RotationAdmittance::overwrite(double theta, double theta_dot) {
 }
 
 void RotationAdmittance::overwrite_from_orientation(const double* R_cmd, const double* omega_cmd) {
+  if (axis < 0) return;   // before start() (the adapter raises)
   // theta + e . log3(R_cmd R_ref^T): log3 near the identity (see the Python block)
   const int i = axis;
   tmp_.noalias() = RowMap3(R_cmd) * R_ref.transpose();
@@ -107,6 +110,7 @@ void RotationAdmittance::overwrite_from_orientation(const double* R_cmd, const d
 }
 
 void RotationAdmittance::publish() {
+  if (axis < 0) return;
   const int i = axis;
   w_[i] = filter.sigma;
   R_ref.noalias() = pinocchio::exp3(w_) * R0_;

@@ -128,6 +128,8 @@ class NativeTranslationAdmittance:
         return self.p_ref
 
     def overwrite_from_position(self, p_cmd: np.ndarray, v_cmd: np.ndarray) -> None:
+        if self.axis is None:
+            raise RuntimeError("TranslationAdmittance.overwrite_from_position() before start()")
         try:
             self._core.overwrite_from_position(p_cmd, v_cmd)
         except TypeError:  # not float64 arrays
@@ -163,6 +165,8 @@ class NativeRotationAdmittance:
         self._core.overwrite(float(theta), float(theta_dot))
 
     def overwrite_from_orientation(self, R_cmd: np.ndarray, omega_cmd: np.ndarray) -> None:
+        if self.axis is None:
+            raise RuntimeError("RotationAdmittance.overwrite_from_orientation() before start()")
         try:
             self._core.overwrite_from_orientation(R_cmd, omega_cmd)
         except TypeError:
