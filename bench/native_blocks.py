@@ -5,9 +5,11 @@ kinematics, axis speed cap, axis task) both versions are fed the same inputs, N 
 interleaved in rounds so that both see the same machine load; the median over rounds of the mean time per call is
 printed, [us], with the ratio. The calls are the adapters' public methods, as the controller
 and the motion stage make them (the Python-call overhead of the adapter is included).
-Measures only; nothing is asserted.
+Measures only; nothing is asserted. ``--step-cycles N`` also runs N cycles of the whole
+``step()`` in each back end (bench/cycle.py's session: Panda, three boxes, capsule links) and
+prints the medians of its thread CPU time and of every block (``Command.timing``).
 
-    python bench/native_blocks.py [--calls 10000] [--rounds 5] [--robot panda]
+    python bench/native_blocks.py [--calls 10000] [--rounds 5] [--robot panda] [--step-cycles 4000]
 """
 
 from __future__ import annotations
@@ -136,6 +138,7 @@ def main() -> None:
     parser.add_argument("--calls", type=int, default=10_000)
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--robot", default="panda")
+    parser.add_argument("--step-cycles", type=int, default=0)
     args = parser.parse_args()
     model = load_robot(args.robot)
     print(f"{args.robot}, {args.calls} calls x {args.rounds} rounds, load average {os.getloadavg()[0]:.2f} "
@@ -150,6 +153,21 @@ def main() -> None:
                 times[label].append((time.perf_counter() - start) / args.calls * 1e6)
         py, nat = statistics.median(times["python"]), statistics.median(times["native"])
         print(f"{name:48s} {py:10.2f} {nat:10.2f} {py / nat:8.1f}x")
+    if args.step_cycles:
+        whole_step(args.step_cycles)
+
+
+def whole_step(cycles: int) -> None:
+    """Median thread CPU time of step() and of each block [us], Python then native."""
+    import cycle  # bench/cycle.py
+
+    from leadthrough.controller import BLOCKS
+    print(f"\nstep(), {cycles} cycles (bench/cycle.py, capsules), median [us]")
+    print(f"{'back end':10s} {'step cpu':>9s} " + " ".join(f"{b:>13s}" for b in BLOCKS))
+    for backend in ("python", "native"):
+        run = cycle.run(cycles, backend=backend, link_geometry="capsules")
+        blocks = " ".join(f"{np.median(run.block_time[:, i]) * 1e6:13.1f}" for i in range(len(BLOCKS)))
+        print(f"{backend:10s} {np.median(run.cpu_time) * 1e6:9.1f} {blocks}")
 
 
 if __name__ == "__main__":
