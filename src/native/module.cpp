@@ -14,6 +14,7 @@
 
 namespace nb = nanobind;
 using namespace nb::literals;
+void bind_rows(nb::module_& m);  // bind_rows.cpp
 using namespace leadthrough;
 
 void bind_blocks(nb::module_& m);   // bind_blocks.cpp: admittance, joint bounds, references, kinematics
@@ -28,6 +29,7 @@ template <class T> T& self_of(nb::handle h) { return nb::cast<T&>(h); }
 
 NB_MODULE(_native, m) {
   m.doc() = "The compiled real-time core of leadthrough (issue 15).";
+  bind_rows(m);
   bind_blocks(m);
 
   m.def("allocations_counted", &allocations_counted,
