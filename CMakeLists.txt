@@ -50,7 +50,11 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE
   src/native/alloc_counter.cpp
   # the QPs (26), (27) and their fallbacks, solved by DAQP's C code
   src/native/qp.cpp src/native/motion_qp.cpp src/native/relaxed_qp.cpp src/native/braking_qp.cpp
-  src/native/redundancy_qp.cpp src/native/bind_qp.cpp ${DAQP_C_SOURCES})
+  src/native/redundancy_qp.cpp src/native/bind_qp.cpp ${DAQP_C_SOURCES}
+  # admittance, joint bounds (26c), references (28, 29), kinematics, the axis speed cap, the task
+  src/native/admittance.cpp src/native/joint_bounds.cpp src/native/references.cpp src/native/kinematics.cpp
+  src/native/axis_speed_cap.cpp src/native/task.cpp
+  src/native/bind_blocks.cpp)
 target_include_directories(_native SYSTEM PRIVATE ${DAQP_INCLUDE_DIR} ${PINOCCHIO_INCLUDE_DIR} ${EIGEN3_INCLUDE_DIR} ${BOOST_INCLUDE_DIR})
 # what pinocchio's CMake target would define (pinocchioTargets.cmake), minus template instantiation
 target_compile_definitions(_native PRIVATE

@@ -17,8 +17,13 @@ $(PY):
 # project's metadata or the compiled core (CMakeLists.txt, src/native/) changes. pip builds the
 # core with scikit-build-core in build/ (incremental: only changed files are recompiled).
 NATIVE_SOURCES := CMakeLists.txt $(wildcard cmake/*.cmake src/native/*.cpp src/native/*.hpp src/native/*.h)
+# The build requirements go into the venv and pip builds without isolation: an isolated build
+# environment has a new temporary path every time, which changes every include path and so
+# recompiled the whole core on every install.
+BUILD_REQUIRES := import subprocess, sys, tomllib; subprocess.check_call([sys.executable, "-m", "pip", "install", "--quiet", *tomllib.load(open("pyproject.toml", "rb"))["build-system"]["requires"]])
 $(STAMP): pyproject.toml $(NATIVE_SOURCES) | $(PY)
-	$(PY) -m pip install --quiet -e ".[test,franka,egm,sim-robots,pendant,cluster]"
+	$(PY) -c '$(BUILD_REQUIRES)'
+	$(PY) -m pip install --quiet --no-build-isolation -e ".[test,franka,egm,sim-robots,pendant,cluster]"
 	touch $(STAMP)
 
 # The pendant's browser tests drive Debian's chromium through Playwright (which cannot

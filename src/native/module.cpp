@@ -17,6 +17,8 @@ using namespace nb::literals;
 void bind_rows(nb::module_& m);  // bind_rows.cpp
 using namespace leadthrough;
 
+void bind_blocks(nb::module_& m);   // bind_blocks.cpp: admittance, joint bounds, references, kinematics
+
 using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
 using Out1 = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
 
@@ -30,6 +32,7 @@ template <class T> T& self_of(nb::handle h) { return nb::cast<T&>(h); }
 NB_MODULE(_native, m) {
   m.doc() = "The compiled real-time core of leadthrough (issue 15).";
   bind_rows(m);
+  bind_blocks(m);
 
   bind_qp(m);
   m.def("allocations_counted", &allocations_counted,

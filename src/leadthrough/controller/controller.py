@@ -96,15 +96,20 @@ class LeadThroughController:
             self.voting = VotingSystem(cfg.voting)
             self.fsm = AxisStateMachine()
         adm = cfg.admittance
-        self.translation = TranslationAdmittance(adm.mass, adm.damping, dt=dt)
-        self.rotation = RotationAdmittance(adm.inertia, adm.rot_damping, dt=dt)
-        self.plain = PlainAdmittance6D(adm.mass, adm.damping, adm.inertia, adm.rot_damping, dt=dt)
+        translation, rotation, plain, task = TranslationAdmittance, RotationAdmittance, PlainAdmittance6D, AxisTask
+        if cfg.backend == "native":
+            from ..guidance.native import ADMITTANCES
+            from ..motion.native import NativeAxisTask as task
+            translation, rotation, plain = ADMITTANCES
+        self.translation = translation(adm.mass, adm.damping, dt=dt)
+        self.rotation = rotation(adm.inertia, adm.rot_damping, dt=dt)
+        self.plain = plain(adm.mass, adm.damping, adm.inertia, adm.rot_damping, dt=dt)
         self.motion = MotionStage(model, dt, cfg.motion, cfg.safety, tuple(obstacles), recorder=recorder,
                                   backend=cfg.backend)
         self.kin = self.motion.kin
         self.references = self.motion.references
         self.rest_posture = None
-        self.task = AxisTask()
+        self.task = task()
         self.target = TaskTarget()
         self.command = Command(q_ref=self.references.q, qd_ref=self.references.qd, u=self.references.u,
                                tcp_position=self.kin.position, tcp_rotation=self.kin.rotation)

@@ -86,8 +86,10 @@ class MotionStage:
             (default: ``config.joint_speed_share`` of the model's velocity limits, its
             acceleration limits).
         recorder: optional QPRecorder receiving every QP solved.
-        backend: ``"python"`` or ``"native"`` (the compiled obstacle rows, and the QPs built and
-            solved in C++ with DAQP's C code when ``config.qp_backend`` is "daqp").
+        backend: ``"python"`` or ``"native"``: the compiled obstacle rows, kinematics, joint
+            bounds, references and axis speed cap (``motion/native_rows.py``,
+            ``motion/native.py``), with the same interfaces, and the QPs built and solved in C++
+            with DAQP's C code when ``config.qp_backend`` is "daqp" (``motion/native_qp.py``).
 
     Use: :meth:`reset` with the start state, then :meth:`step` every cycle with the task.
     """
@@ -96,6 +98,14 @@ class MotionStage:
                  safety: SafetyConfig | None = None, obstacles: tuple[Obstacle, ...] = (), *,
                  velocity_limits=None, acceleration_limits=None, recorder=None, backend: str = "python"):
         self.model = model
+        self.backend = backend
+        Kinematics, Bounds, Cap = ReferenceKinematics, JointAccelerationBounds, AxisSpeedCap
+        References = ReferenceIntegrator
+        if backend == "native":  # the compiled blocks, same interfaces (tests/test_native_*.py)
+            from .native import NativeAxisSpeedCap as Cap
+            from .native import NativeJointAccelerationBounds as Bounds
+            from .native import NativeReferenceIntegrator as References
+            from .native import NativeReferenceKinematics as Kinematics
         self.n = n = model.n
         self.dt = dt
         self.config = config = config or MotionConfig()
@@ -105,9 +115,9 @@ class MotionStage:
                        else np.asarray(velocity_limits, dtype=float))
         self.qdd_max = np.asarray(model.qdd_max if acceleration_limits is None else acceleration_limits,
                                   dtype=float)
-        self.kin = ReferenceKinematics(model)
-        self.bounds = JointAccelerationBounds(model.q_min, model.q_max, self.qd_max, self.qdd_max, dt,
-                                              position_margin=config.joint_margin)
+        self.kin = Kinematics(model)
+        self.bounds = Bounds(model.q_min, model.q_max, self.qd_max, self.qdd_max, dt,
+                             position_margin=config.joint_margin)
         rows_class = SafetyConstraints
         if backend == "native":  # the compiled rows, same interface (tests/test_native_safety_rows.py)
             from .native_rows import NativeSafetyConstraints as rows_class
@@ -125,8 +135,8 @@ class MotionStage:
         self.relaxed = qps[1](n, TASK_ROWS + max_rows, config.qp_backend, recorder)
         self.redundancy = qps[2](n, dt, max_rows, config.qp_backend, recorder) if n > 6 else None
         self.braking = qps[3](n, dt, max_rows, config.qp_backend, recorder)
-        self.cap = AxisSpeedCap(self.bounds.q_min_inner, self.bounds.q_max_inner, self.qd_max, self.qdd_max, dt)
-        self.references = ReferenceIntegrator(n, dt)
+        self.cap = Cap(self.bounds.q_min_inner, self.bounds.q_max_inner, self.qd_max, self.qdd_max, dt)
+        self.references = References(n, dt)
         self.result = MotionResult(u=np.zeros(n))
         self._redundancy_b = np.zeros(max_rows)
         self._no_rows = (None, None)
