@@ -500,7 +500,7 @@ def test_vertex_rows_need_capsules(panda, obstacles):
     from leadthrough.motion import SafetyConfig
 
     assert SafetyConfig(obstacle_rows="vertex").geometry == "capsules"
-    assert SafetyConfig().geometry == "convex"
-    assert SafetyConfig(link_geometry="capsules").geometry == "capsules"
+    assert SafetyConfig().geometry == "capsules"  # convex is opt-in (docs/decisions.md)
+    assert SafetyConfig(link_geometry="convex").geometry == "convex"
     with pytest.raises(ConfigError, match="vertex"):
         SafetyConfig(obstacle_rows="vertex", link_geometry="convex")

@@ -14,7 +14,7 @@ CASES = {
     "exp1": ("exp1.toml", 2.4),   # the -X push: vote, take the axis, move 0.25 m, brake
     "exp1_rotation": ("exp1.toml", None),
     "exp3": ("exp3.toml", 2.0),   # the goal pull past the box: obstacle rows in every cycle (capsules)
-    "exp3_convex": ("exp3.toml", 2.0),  # the same on the links' convex geometry (the default)
+    "exp3_convex": ("exp3.toml", 2.0),  # the same on the links' convex geometry (exp3.toml sets it)
     "exp4": ("exp4.toml", 2.0),   # plain mode
     "faults": (None, 2.0),
 }

@@ -96,8 +96,9 @@ class SafetyConfig:
             :func:`leadthrough.motion.safety_rows.default_activation_distance`).
         link_geometry: "convex" (the links' convex collision geometry, the plant's own) or
             "capsules" (one enclosing capsule per link; conservative); None (default):
-            "convex" for damper rows, "capsules" for "vertex" rows, which need a segment per link.
-            :attr:`geometry` is the one in use.
+            "capsules". Convex is opt-in for now: with it, an arm released beside an obstacle
+            keeps drifting in its null space at rest (joints 1 and 3 of the Panda at up to
+            0.2 rad/s for seconds, docs/decisions.md). :attr:`geometry` is the one in use.
     """
 
     clearance: float = 0.05
@@ -123,7 +124,7 @@ class SafetyConfig:
         """The links' geometry in use: ``link_geometry``, or its default for the rows."""
         if self.link_geometry is not None:
             return self.link_geometry
-        return "capsules" if self.obstacle_rows == "vertex" else "convex"
+        return "capsules"
 
     def check_rate(self, dt: float) -> None:
         """The activation distance must exceed what the rows keep at the period dt [s]."""
