@@ -43,10 +43,12 @@ class ControllerConfig:
         accurate: the paper's accurate mode (voting, state machine, one axis); False is the
             plain 6-D admittance of Experiment 4.
         observer, voting, admittance, motion, safety, supervisor: the blocks' configs.
-        backend: "python" (default) or "native" (the compiled core for the
-            observer, voting, the state machine and the supervisor's sample check; the rest
-            in Python). Both take the same
-            validated configs and give the same results (tests/test_native_equivalence.py).
+        backend: "python" (default, the readable specification) or "native" (the compiled
+            core, src/native/, for every block of step(): observer, voting, state machine,
+            admittance, task, kinematics, joint bounds, obstacle rows, the QPs with DAQP's C
+            code, references, the supervisor's sample check; the controller's glue stays
+            Python). Both take the same validated configs and give the same results
+            (tests/test_native_*.py; docs/decisions.md "Native core" for the tolerances).
     """
 
     rate_hz: float = 250.0
