@@ -19,7 +19,7 @@ import numpy as np
 
 from ..robot.native import NativeRobot, load_native
 from .obstacles import Obstacle
-from .safety_rows import DEFAULT_FORMULATION, SafetyConstraints, SafetyRows
+from .safety_rows import DEFAULT_FORMULATION, SafetyConstraints, SafetyRows, rows_of
 
 __all__ = ["NativePairDistances", "NativeSafetyConstraints", "coal_shape_numbers"]
 
@@ -143,17 +143,7 @@ class NativeSafetyConstraints:
         rows = self.rows
         rows.ok = core.ok
         rows.min_distance = core.min_distance
-        rows.count = count
-        rows.A = self._A[:count]
-        rows.b = self._b[:count]
-        rows.link = self._link[:count]
-        rows.obstacle = self._obstacle[:count]
-        rows.vertex = self._vertex[:count]
-        rows.end = self._end[:count]
-        rows.distance = self._distance[:count]
-        rows.room = self._room[:count]
-        rows.depth = self._depth[:count]
-        return rows
+        return rows_of(self, count)
 
 
 def _gjk_tolerance(query) -> float:

@@ -311,18 +311,7 @@ class SafetyConstraints:
 
     # -- internals ------------------------------------------------------------------------------
     def _set_count(self, count: int) -> SafetyRows:
-        rows = self.rows
-        rows.count = count
-        rows.A = self._A[:count]
-        rows.b = self._b[:count]
-        rows.link = self._link[:count]
-        rows.obstacle = self._obstacle[:count]
-        rows.vertex = self._vertex[:count]
-        rows.end = self._end[:count]
-        rows.distance = self._distance[:count]
-        rows.room = self._room[:count]
-        rows.depth = self._depth[:count]
-        return rows
+        return rows_of(self, count)
 
     def _fill_links(self, links: list[int]) -> None:
         """End points and end-point Jacobians (base-aligned, linear part) of these capsules."""
@@ -494,3 +483,20 @@ def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
     out[:, 1] = az * bx - ax * bz
     out[:, 2] = ax * by - ay * bx
     return out
+
+
+def rows_of(owner, count: int) -> SafetyRows:
+    """``owner.rows`` made the first ``count`` rows of ``owner``'s buffers (``_A``, ``_b``, ...):
+    SafetyConstraints and its native twin share the layout."""
+    rows = owner.rows
+    rows.count = count
+    rows.A = owner._A[:count]
+    rows.b = owner._b[:count]
+    rows.link = owner._link[:count]
+    rows.obstacle = owner._obstacle[:count]
+    rows.vertex = owner._vertex[:count]
+    rows.end = owner._end[:count]
+    rows.distance = owner._distance[:count]
+    rows.room = owner._room[:count]
+    rows.depth = owner._depth[:count]
+    return rows
