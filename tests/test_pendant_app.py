@@ -151,6 +151,24 @@ def scene_box(page) -> dict:
     return wait_until(largest, "the scene's canvas", every=0.2)
 
 
+def loop_state(app, state: int, what: str, timeout: float = WAIT):
+    """Until the loop's controller is in ``state``; on a time-out, what the loop did meanwhile."""
+    seen, last = {}, None
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        last = app.loop.read()
+        if int(last.state) == state:
+            return last
+        seen[int(last.state)] = seen.get(int(last.state), 0) + 1
+        time.sleep(0.05)
+    raise AssertionError(
+        f"timed out after {timeout:g} s waiting for {what}: states seen {seen}, grabbed {app.grabbed}, "
+        f"handle {np.round(app.handle_position, 4)}, tcp {np.round(last.tcp_position, 4)}, "
+        f"push {np.round(last.push, 2)}, wrench {np.round(last.wrench, 2)}, at_rest {last.at_rest}, "
+        f"enabled {last.enabled}, status {last.status}, tcp_speed {last.tcp_speed:.2e}, "
+        f"late {last.late_cycles:g}, overruns {last.overruns:g}, page_rate {app.page_rate:.1f} Hz")
+
+
 def hold(page, name: str):
     box = page.get_by_role("button", name=name, exact=True).bounding_box()
     page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
@@ -248,6 +266,7 @@ def test_dragging_the_handle_along_x_moves_the_tcp_along_x(page, app):
             page.mouse.move(*(start + 3.0 * i * step))
             time.sleep(0.04)
         wait_until(lambda: app.grabbed, "the handle to be grabbed")
+        loop_state(app, 2, "the loop in Translate X")
         page.get_by_text("#2 Translate X", exact=True).wait_for(timeout=WAIT * 1e3)
         moved = wait_until(lambda: (s := app.loop.read()).tcp_position[0] > p0[0] + 0.03 and s,
                            "the TCP to move 3 cm along +x")

@@ -3,7 +3,10 @@
 * :class:`SimulatedClock` — a simulation as fast as it goes. The host's clock is not the
   robot's, so the controller's deadline sees only injected overruns (scenario faults).
 * :class:`RealTimeClock` — a simulation kept in step with the wall clock (the pendant): the
-  loop sleeps to the next period and counts the periods it fell behind.
+  loop sleeps to the next period and counts the periods it fell behind. The simulated robot
+  waits for every command, so a slow host makes it late, never makes it miss a sample: the
+  deadline sees only injected overruns here too (the step's wall time is still measured, in
+  ``Command.cycle_time``, for the read-outs).
 * :class:`RobotClock` — a real robot paces the loop (``read`` blocks until its next sample):
   the deadline sees the wall-clock compute time of the cycle.
 """
@@ -43,11 +46,14 @@ class SimulatedClock(Clock):
 
 
 class RealTimeClock(Clock):
-    """Sleeps to the start of every period (absolute deadlines, no catching up in bursts)."""
+    """Sleeps to the start of every period (absolute deadlines, no catching up in bursts);
+    ``extra()`` [s] is the injected compute time of the cycle (default none), as in
+    :class:`SimulatedClock`."""
 
-    def __init__(self, speed: float = 1.0):
+    def __init__(self, speed: float = 1.0, extra: Callable[[], float] | None = None):
         self.speed = speed
         self.late_cycles = 0
+        self._extra = extra
 
     def start(self, period: float) -> None:
         super().start(period)
@@ -55,7 +61,7 @@ class RealTimeClock(Clock):
         self._behind = 0
 
     def compute_time(self, cycle_time: float) -> float:
-        return cycle_time
+        return self._extra() if self._extra is not None else 0.0
 
     def wait(self, k: int) -> None:
         due = self._t0 + (k + 1 + self._behind) * self.period / self.speed

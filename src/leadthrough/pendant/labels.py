@@ -56,6 +56,8 @@ def event_title(event: dict) -> tuple[str, str]:
         return "Protective stop", "red"
     if kind == "protective_stop_reset":
         return "Protective stop reset", "green"
+    if kind == "deadline_overrun" and "note" in event:  # simulation: counted, nothing brakes
+        return "Deadline overruns", "yellow"
     if kind in ("store", "qp_recovered"):
         return _title(kind), "green"
     if outcome == "brake" or kind in ("qp_fallback", "deadline_overrun", "missed_samples", "fault_injected",

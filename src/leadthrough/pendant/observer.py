@@ -19,6 +19,7 @@ import queue
 import time
 
 from ..events import EventKind
+from ..loop.clock import RealTimeClock
 from ..loop.observer import LoopObserver
 from ..teach.program import check_name
 from ..teach.replay.execute import TrajectoryPlayer
@@ -57,6 +58,8 @@ class PendantObserver(LoopObserver):
         self._late_before = 0  # late cycles of the loops that ended
         self._cycles = 0
         self._overruns = 0
+        self._deadline, self._overrun_limit, self._in_a_row = math.inf, 3, 0  # set by on_start
+        self._notify_overruns = False
         self._window_start = -math.inf
         self._window_max = self._last_max = 0.0
 
@@ -83,9 +86,30 @@ class PendantObserver(LoopObserver):
     def send(self, *message) -> None:
         self.messages.put(message)
 
+    def _count_overrun(self, t: float, step: float) -> None:
+        """Cycles whose step took longer than the controller's deadline [s]; in simulation,
+        a run of ``overrun_limit`` of them in a row is told to the page (where a real robot
+        would brake)."""
+        if step <= self._deadline:
+            self._in_a_row = 0
+            return
+        self._overruns += 1
+        self._in_a_row += 1
+        if self._notify_overruns and self._in_a_row == self._overrun_limit:
+            self.send("event", {"t": t, "kind": EventKind.DEADLINE_OVERRUN.value, "cycle_time": step,
+                                "deadline": self._deadline, "consecutive": self._in_a_row,
+                                "note": "the simulated robot waits; a real one would brake"})
+
     # -- the loop's side ------------------------------------------------------------------------
     def on_start(self, loop) -> None:
         self.loop = loop
+        supervisor = getattr(loop.controller, "supervisor", None)  # replay's player has none
+        self._deadline = supervisor.deadline if supervisor is not None else loop.robot.period
+        self._overrun_limit = supervisor.config.overrun_limit if supervisor is not None else 3
+        self._in_a_row = 0
+        # a real robot's controller brakes for overruns and says so; the simulated robot waits
+        # for every command (RealTimeClock), so its overruns are only counted and told here
+        self._notify_overruns = isinstance(loop.clock, RealTimeClock)
         self.mode = MODE_REPLAY if isinstance(loop.controller, TrajectoryPlayer) else MODE_GUIDING
         self.v["period"][0] = loop.robot.period
         hand = getattr(loop.robot, "hand", None)
@@ -97,11 +121,10 @@ class PendantObserver(LoopObserver):
         self._cycles += 1
         if record.events:
             for event in record.events:
-                if event.kind == EventKind.DEADLINE_OVERRUN:
-                    self._overruns += 1
                 if event.kind != EventKind.STATE:
                     self.send("event", event.as_dict())
         step = cmd.cycle_time
+        self._count_overrun(record.t, step)
         if now - self._window_start > STEP_TIME_WINDOW:
             self._last_max, self._window_max, self._window_start = self._window_max, 0.0, now
         if step > self._window_max:

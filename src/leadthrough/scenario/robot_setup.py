@@ -87,7 +87,7 @@ def clock_for(robot: RobotInterface, *, real_time: bool = False) -> Clock:
     if not isinstance(robot, SimRobot):
         return RobotClock()
     if real_time:
-        return RealTimeClock()
+        return RealTimeClock(extra=lambda: robot.injected_compute_time)
     return SimulatedClock(lambda: robot.injected_compute_time)
 
 
