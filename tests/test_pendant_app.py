@@ -27,6 +27,7 @@ CHROMIUM_ARGS = ["--no-sandbox", "--use-angle=swiftshader", "--disable-backgroun
 VIEWPORT = {"width": 1200, "height": 760}
 NOTIFICATIONS = 330  # [px] the notifications' column on the left of the scene
 WAIT = 90.0  # [s] the longest wait for a value (a loaded 2-core CI machine)
+DRAG_PIXELS = 24.0  # [px] the handle's drag along +x on the screen (~8 cm at the initial camera)
 
 
 def _need(module: str):
@@ -262,9 +263,11 @@ def test_dragging_the_handle_along_x_moves_the_tcp_along_x(page, app):
     time.sleep(0.3)
     page.mouse.down()
     try:
-        for i in range(1, 16):
-            page.mouse.move(*(start + 3.0 * i * step))
-            time.sleep(0.04)
+        # one quick drag of ~8 cm, so the arm follows in one motion: dragged in slow bursts, the
+        # TCP stops and starts every centimetre, and beside the box the redundancy turns joints
+        # 1 and 3 against each other until the observer is damped (s_min 0.029 at x = 0.56 m),
+        # where no new axis is taken
+        page.mouse.move(*(start + DRAG_PIXELS * step), steps=8)
         wait_until(lambda: app.grabbed, "the handle to be grabbed")
         loop_state(app, 2, "the loop in Translate X")
         page.get_by_text("#2 Translate X", exact=True).wait_for(timeout=WAIT * 1e3)
