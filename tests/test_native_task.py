@@ -19,7 +19,10 @@ from leadthrough.motion.native import NativeAxisTask, native_fill_pose_task
 from leadthrough.motion.task import AxisTask, fill_pose_task
 from leadthrough.motion.task_target import TaskTarget
 
-TOL = 1e-12
+# the rotation error is log3 of R_ref R^T: near pi radians it loses digits as 1 / sin(angle),
+# so the two back ends (Eigen and numpy, different operation orders) differ by a few 1e-12
+# (3.8e-12 at 2.78 rad, hypothesis found); 1e-10 is still far inside the 1e-9 goal on commands
+TOL = 1e-10
 FIELDS = ("gamma", "error", "error_dot", "feedforward", "rotational", "sigma", "sigma_dot", "sigma_ref", "sigma_dot_ref")
 scalars = st.one_of(st.floats(-3.0, 3.0), st.sampled_from([0.0, np.nan, np.inf, -1e-300]))
 vec3 = st.lists(st.floats(-1.5, 1.5), min_size=3, max_size=3).map(np.array)
