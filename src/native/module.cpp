@@ -59,7 +59,7 @@ NB_MODULE(_native, m) {
       .def_prop_ro("nq", [](const Robot& r) { return r.model.nq; });
 
   nb::class_<MomentumObserver>(m, "MomentumObserver")
-      .def(nb::init<const Robot&, double, const Vec&, const Vec&, const Vec&, double, double, double, int>(),
+      .def(nb::init<const Robot&, double, const Vec&, const Vec&, const Vec&, const Vec&, double, double, int>(),
            "robot"_a, "dt"_a, "gain"_a, "viscous"_a, "static"_a, "velocity_eps"_a, "singular_eps"_a,
            "damping_max"_a, "tcp_frame"_a, nb::keep_alive<1, 2>())
       .def("reset", [](MomentumObserver& o, In1 q, In1 qd) {

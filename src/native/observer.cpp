@@ -92,11 +92,11 @@ bool DampedPseudoInverse::apply(const Mat6X& J, const Vec& r, Eigen::Matrix<doub
 
 // -- MomentumObserver -----------------------------------------------------------------------
 MomentumObserver::MomentumObserver(const Robot& robot, double dt_, const Vec& gain_, const Vec& viscous_,
-                                   const Vec& stat_, double velocity_eps, double singular_eps,
+                                   const Vec& stat_, const Vec& velocity_eps, double singular_eps,
                                    double damping_max, int tcp_frame)
-    : n(robot.n), dt(dt_), gain(gain_), viscous(viscous_), stat(stat_), inv_eps(1.0 / velocity_eps),
+    : n(robot.n), dt(dt_), gain(gain_), viscous(viscous_), stat(stat_), inv_eps(velocity_eps.cwiseInverse()),
       robot_(robot), data_(robot.model), tcp_(tcp_frame), pinv_(robot.n, singular_eps, damping_max) {
-  if (gain.size() != n || viscous.size() != n || stat.size() != n)
+  if (gain.size() != n || viscous.size() != n || stat.size() != n || velocity_eps.size() != n)
     throw std::invalid_argument("observer: gain and friction must have one entry per joint");
   k_eff = (gain.array() / (1.0 + dt * gain.array())).matrix();
   for (Vec* x : {&p0, &v, &p, &beta, &last_rate, &f, &r_new, &tmp, &residual_raw, &residual, &bias})
@@ -164,7 +164,7 @@ bool MomentumObserver::update(const double* q, const double* qd, const double* t
   pin::computeGeneralizedGravity(model, data_, cfg_);
   beta -= data_.g;
   for (int i = 0; i < n; ++i) {
-    const double s = std::min(std::max(qdv[i] * inv_eps, -1.0), 1.0);
+    const double s = std::min(std::max(qdv[i] * inv_eps[i], -1.0), 1.0);
     f[i] = s * stat[i] + viscous[i] * qdv[i];
   }
   beta -= f;

@@ -27,7 +27,7 @@ class DampedPseudoInverse {
 class MomentumObserver {
  public:
   MomentumObserver(const Robot& robot, double dt, const Vec& gain, const Vec& viscous,
-                   const Vec& stat, double velocity_eps, double singular_eps, double damping_max,
+                   const Vec& stat, const Vec& velocity_eps, double singular_eps, double damping_max,
                    int tcp_frame);
   void reset(const double* q, const double* qd);   // q, qd finite (checked by the caller)
   // one cycle; returns false when the sample was bad (held, status BAD_INPUT)
@@ -38,7 +38,7 @@ class MomentumObserver {
   int n;
   double dt;
   Vec gain, k_eff, viscous, stat;
-  double inv_eps;
+  Vec inv_eps;  // 1 / eps per joint [s/rad]
   // state and outputs (exposed to Python as arrays that alias these buffers)
   Vec p0, v, p, beta, last_rate, f, r_new, tmp, residual_raw, residual, bias;
   Eigen::Matrix<double, 6, 1> wrench;

@@ -380,7 +380,7 @@ def markdown_report(report: dict) -> str:
 
 
 def friction_dict(f: FrictionParameters) -> dict:
-    return {"viscous": f.viscous.tolist(), "static": f.static.tolist(), "velocity_eps": f.velocity_eps}
+    return {"viscous": f.viscous.tolist(), "static": f.static.tolist(), "velocity_eps": np.asarray(f.velocity_eps).tolist()}
 
 
 def write_outputs(out: Path | OutputDirectory, model: RobotModel, run: IdentificationRun, report: dict,

@@ -43,6 +43,7 @@ i.e. half a period late; uncorrected, that lag looks like extra viscous friction
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -100,13 +101,47 @@ class FilterConfig:
 
 
 @dataclass(frozen=True)
+class TransitionFit:
+    """Fitting each joint's transition velocity eps of the static friction (see
+    :func:`fit_transition`).
+
+    Attributes:
+        bounds: [rad/s] (lowest, highest) eps tried (0 < lowest < highest).
+        prior: [rad/s] the eps kept where the data cannot tell (every sample faster).
+        min_speed: [rad/s] a joint's samples slower than this (within the filter support)
+            are not used for this fit: reversals, where the force depends on the history.
+        grid: number of log-spaced eps values of the first pass (>= 3).
+    """
+
+    bounds: tuple[float, float] = (1e-3, 5.0)
+    prior: float = DEFAULT_VELOCITY_EPS
+    min_speed: float = 0.005
+    grid: int = 25
+
+    def __post_init__(self):
+        if len(self.bounds) != 2:
+            raise ConfigError("identification.transition.bounds", self.bounds, "must be (lowest, highest)")
+        lo = _checks.positive("identification.transition.bounds[0]", self.bounds[0])
+        hi = _checks.positive("identification.transition.bounds[1]", self.bounds[1])
+        if hi <= lo:
+            raise ConfigError("identification.transition.bounds", self.bounds, "must be increasing")
+        object.__setattr__(self, "bounds", (lo, hi))
+        _checks.positive("identification.transition.prior", self.prior)
+        _checks.non_negative("identification.transition.min_speed", self.min_speed)
+        _checks.integer("identification.transition.grid", self.grid, 3, 1000)
+
+
+@dataclass(frozen=True)
 class IdentificationConfig:
     """What to identify and how.
 
     Attributes:
         method: ``"friction"`` (the paper: friction on the nominal rigid-body model) or
             ``"friction+inertia"`` (also the inertial parameters, design.md Sec. 3).
-        velocity_eps: [rad/s] width of the static friction's linear zone.
+        velocity_eps: [rad/s] width of the static friction's linear zone (when
+            ``transition`` is None; otherwise the prior of each joint's fitted width).
+        transition: :class:`TransitionFit` to fit each joint's width eps (default), or None
+            to keep ``velocity_eps`` for every joint (the paper's law).
         min_speed: [rad/s] a joint's samples slower than this (within the filter support)
             are not fitted: stiction.
         prior_std: relative std of the nominal inertial parameters (regularisation).
@@ -119,6 +154,7 @@ class IdentificationConfig:
 
     method: str = "friction+inertia"
     velocity_eps: float = DEFAULT_VELOCITY_EPS
+    transition: TransitionFit | None = field(default_factory=TransitionFit)
     min_speed: float = 0.05
     prior_std: float = 0.1
     armature_prior_std: float = 0.5
@@ -134,6 +170,8 @@ class IdentificationConfig:
         _checks.positive("identification.length_scale", self.length_scale)
         if not isinstance(self.filter, FilterConfig):
             raise ConfigError("identification.filter", self.filter, "must be a FilterConfig")
+        if self.transition is not None and not isinstance(self.transition, TransitionFit):
+            raise ConfigError("identification.transition", self.transition, "must be a TransitionFit or None")
 
 
 @dataclass(frozen=True)
@@ -150,18 +188,31 @@ class FilteredData:
     sat: np.ndarray
     speed_floor: np.ndarray
     velocity_eps: float = DEFAULT_VELOCITY_EPS
+    sat_of: Callable[[int, float], np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     def fit_mask(self, min_speed: float) -> np.ndarray:
         """(N, n) samples a joint's friction can be fitted on: |qd| >= min_speed throughout
         the filter's support around the sample (see :func:`preprocess`)."""
         return self.speed_floor >= min_speed
 
-    def static_regressor(self, velocity_eps: float) -> np.ndarray:
-        """sat(qd / eps) filtered like tau (falls back to sat of the filtered qd when the
-        data were prepared for another eps)."""
-        if velocity_eps == self.velocity_eps:
+    def static_regressor(self, velocity_eps) -> np.ndarray:
+        """sat(qd / eps) filtered like tau (N, n); eps [rad/s] one value or one per joint.
+        Falls back to sat of the filtered qd when the data were not prepared by
+        :func:`preprocess` for this eps."""
+        if np.ndim(velocity_eps) == 0 and velocity_eps == self.velocity_eps:
             return self.sat
-        return np.clip(self.qd / velocity_eps, -1.0, 1.0)
+        eps = np.broadcast_to(np.asarray(velocity_eps, dtype=float), (self.qd.shape[1],))
+        if self.sat_of is not None:
+            return np.column_stack([self.static_column(i, float(e)) for i, e in enumerate(eps)])
+        return np.clip(self.qd / eps, -1.0, 1.0)
+
+    def static_column(self, joint: int, velocity_eps: float) -> np.ndarray:
+        """Joint ``joint``'s sat(qd_raw / eps) filtered like tau (N,), eps [rad/s]."""
+        if velocity_eps == self.velocity_eps:
+            return self.sat[:, joint]
+        if self.sat_of is None:
+            return np.clip(self.qd[:, joint] / velocity_eps, -1.0, 1.0)
+        return self.sat_of(joint, velocity_eps)
 
     def __len__(self) -> int:
         return self.t.size
@@ -226,14 +277,19 @@ def preprocess(log: JointLog, config: FilterConfig | None = None, source: str = 
                                    for i in range(log.n)])
     tau = smooth(tau_log)
     sat = smooth(np.clip(log.qd / velocity_eps, -1.0, 1.0))
+    raw_qd = log.qd
     # smallest raw |qd| within the filter's support (+- 0.5 / cutoff): a sample whose window
     # contains a velocity reversal mixes stiction into the filtered torque
     half = int(np.ceil(0.5 / cfg.cutoff_hz / dt))
     floor = ndimage.minimum_filter1d(np.abs(log.qd), 2 * half + 1, axis=0, mode="nearest")
     step = max(1, int(round(rate / cfg.fit_rate_hz)))
     keep = slice(trim, len(log) - trim, step)
+
+    def sat_of(joint: int, eps: float) -> np.ndarray:
+        return smooth(np.clip(raw_qd[:, joint] / eps, -1.0, 1.0))[keep]
+
     return FilteredData(log.t[keep].copy(), q[keep], qd[keep], qdd[keep], tau[keep], sat[keep],
-                        floor[keep], float(velocity_eps))
+                        floor[keep], float(velocity_eps), sat_of)
 
 
 # -- model evaluation -------------------------------------------------------------------------
@@ -247,33 +303,85 @@ def rigid_body_torque(model: RobotModel, data: FilteredData) -> np.ndarray:
     return out
 
 
-def _fit_friction(residual: np.ndarray, data: FilteredData, eps: float, min_speed: float):
+def _nnls_friction(y: np.ndarray, qd: np.ndarray, sat: np.ndarray) -> tuple[np.ndarray, float]:
+    """NNLS of [Fv, Fs] on y = Fv qd + Fs sat; returns (x, residual norm [N m])."""
+    return optimize.nnls(np.column_stack([qd, sat]), y)
+
+
+def fit_transition(y: np.ndarray, qd: np.ndarray, static_column: Callable[[float], np.ndarray],
+                   bounds: tuple[float, float], prior: float, grid: int = 25,
+                   tolerance: float = 1e-3) -> tuple[float, float, float, float]:
+    """Per joint: (Fv, Fs, eps, rms) of y ~ Fv qd + Fs sat(qd / eps), eps [rad/s] fitted.
+
+    For a given eps the law is linear in (Fv, Fs) >= 0 (NNLS); eps is found derivative-free:
+    a log-spaced grid of ``grid`` values over ``bounds``, then a bounded Brent search
+    (``scipy.optimize.minimize_scalar``) in log eps between the best grid point's neighbours.
+    Where the data cannot tell eps values apart (every sample faster than eps: the cost is flat
+    to within ``tolerance``, relative), the one nearest ``prior`` (in log) is kept.
+    ``static_column(eps)`` is the static regressor for that eps, filtered like y.
+    """
+    lo, hi = np.log(bounds[0]), np.log(bounds[1])
+    logs = np.linspace(lo, hi, grid)
+    costs = np.array([_nnls_friction(y, qd, static_column(float(np.exp(e))))[1] for e in logs])
+    best = int(np.argmin(costs))
+    near = np.flatnonzero(costs <= costs[best] * (1.0 + tolerance) + 1e-12)
+    if near.size > 1:
+        pick = int(near[np.argmin(np.abs(logs[near] - np.log(prior)))])
+    else:
+        pick = best
+    log_eps = logs[pick]
+    if pick == best:
+        a, b = logs[max(best - 1, 0)], logs[min(best + 1, grid - 1)]
+        if b > a:
+            sol = optimize.minimize_scalar(
+                lambda e: _nnls_friction(y, qd, static_column(float(np.exp(e))))[1],
+                bounds=(a, b), method="bounded", options={"xatol": 1e-3})
+            if sol.fun < costs[best]:
+                log_eps = float(sol.x)
+    eps = float(np.exp(log_eps))
+    x, norm = _nnls_friction(y, qd, static_column(eps))
+    return float(x[0]), float(x[1]), eps, float(norm / np.sqrt(y.size))
+
+
+def _fit_friction(residual: np.ndarray, data: FilteredData, eps, min_speed: float,
+                  transition: "TransitionFit | None" = None):
     """Per-joint NNLS of [Fv, Fs] on ``residual`` = tau - rigid-body part; returns
-    (viscous, static, rms of the fit per joint [N m])."""
+    (viscous, static, eps (n,) [rad/s], rms of the fit per joint [N m]).
+
+    With ``transition``, each joint's eps is fitted too (:func:`fit_transition`) on its
+    samples faster than ``transition.min_speed``; otherwise eps is kept (one value or per joint)
+    and the samples faster than ``min_speed`` are fitted."""
     qd = data.qd
     n = qd.shape[1]
     fv, fs, rms = np.zeros(n), np.zeros(n), np.zeros(n)
-    lin, sat = qd, data.static_regressor(eps)
-    mask = data.fit_mask(min_speed)
+    eps = np.broadcast_to(np.asarray(eps, dtype=float), (n,)).copy()
+    floor = transition.min_speed if transition is not None else min_speed
+    mask = data.fit_mask(floor)
     for i in range(n):
         rows = mask[:, i]
         if rows.sum() < 10:
-            raise DataError(f"joint {i + 1} moves faster than {min_speed:g} rad/s in only "
+            raise DataError(f"joint {i + 1} moves faster than {floor:g} rad/s in only "
                             f"{int(rows.sum())} samples: the data do not excite its friction")
-        A = np.column_stack([lin[rows, i], sat[rows, i]])
-        x, norm = optimize.nnls(A, residual[rows, i])
+        y = residual[rows, i]
+        if transition is not None:
+            fv[i], fs[i], eps[i], rms[i] = fit_transition(
+                y, qd[rows, i], lambda e, i=i, rows=rows: data.static_column(i, e)[rows],
+                transition.bounds, transition.prior, transition.grid)
+            continue
+        x, norm = _nnls_friction(y, qd[rows, i], data.static_column(i, float(eps[i]))[rows])
         fv[i], fs[i] = x
         rms[i] = norm / np.sqrt(rows.sum())
-    return fv, fs, rms
+    return fv, fs, eps, rms
 
 
 def identify_friction(model: RobotModel, data: FilteredData, velocity_eps: float = DEFAULT_VELOCITY_EPS,
-                      min_speed: float = 0.05) -> FrictionParameters:
+                      min_speed: float = 0.05, transition: TransitionFit | None = None) -> FrictionParameters:
     """The paper's identification (Sec. 2): NNLS of viscous and static coefficients per joint
-    on tau - (B qdd + C qd + G) of the model's (nominal) rigid-body parameters."""
+    on tau - (B qdd + C qd + G) of the model's (nominal) rigid-body parameters; with
+    ``transition`` each joint's eps is fitted too."""
     residual = data.tau - rigid_body_torque(model, data)
-    fv, fs, _ = _fit_friction(residual, data, velocity_eps, min_speed)
-    return FrictionParameters(fv, fs, velocity_eps)
+    fv, fs, eps, _ = _fit_friction(residual, data, velocity_eps, min_speed, transition)
+    return FrictionParameters(fv, fs, velocity_eps if transition is None else eps)
 
 
 @dataclass(frozen=True)
@@ -319,7 +427,9 @@ def identify(model: RobotModel, data: FilteredData,
     n, eps = model.n, cfg.velocity_eps
     nominal = InertialParameters.of_model(model)
     residual = data.tau - rigid_body_torque(model, data)
-    fv, fs, rms = _fit_friction(residual, data, eps, cfg.min_speed)
+    fv, fs, eps_fit, rms = _fit_friction(residual, data, eps, cfg.min_speed, cfg.transition)
+    if cfg.transition is not None:
+        eps = eps_fit
     if cfg.method == "friction":
         return IdentificationResult("friction", FrictionParameters(fv, fs, eps), None, nominal, rms,
                                     np.zeros(n, dtype=bool), len(data))
@@ -381,7 +491,9 @@ def identify(model: RobotModel, data: FilteredData,
     inertia = InertialParameters(tuple(model.joint_names), theta, model.name, armature)
     corrected = apply_inertial_parameters(model, inertia)
     residual = data.tau - rigid_body_torque(corrected, data)
-    fv, fs, rms = _fit_friction(residual, data, eps, cfg.min_speed)
+    fv, fs, eps_fit, rms = _fit_friction(residual, data, eps, cfg.min_speed, cfg.transition)
+    if cfg.transition is not None:
+        eps = eps_fit
     return IdentificationResult("friction+inertia", FrictionParameters(fv, fs, eps), inertia, nominal,
                                 rms, projected, len(data))
 

@@ -30,7 +30,7 @@ class NativeMomentumObserver:
         self.robot = robot if robot is not None else NativeRobot(model)
         fr = self.friction
         self._core = core = load_native().MomentumObserver(self.robot.core, self.dt, np.array(self.gain), np.array(fr.viscous),
-                              np.array(fr.static), fr.velocity_eps, config.singular_eps, config.lambda_max,
+                              np.array(fr.static), fr.eps_per_joint, config.singular_eps, config.lambda_max,
                               self.robot.tcp)
         self.wrench = core.view("wrench")
         self.residual = core.view("residual")

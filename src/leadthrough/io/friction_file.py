@@ -2,7 +2,7 @@
 
     format = "leadthrough-friction"
     version = 1
-    velocity_eps = 0.01          # [rad/s]
+    velocity_eps = 0.01          # [rad/s] one value, or one per joint (identified: [...])
     viscous = [...]              # [N m s/rad] per joint
     static = [...]               # [N m] per joint
     joints = [...]               # optional: the joint names, in order
@@ -12,18 +12,22 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from .. import _checks
 from ..errors import ConfigError
 from ..robot.friction import DEFAULT_VELOCITY_EPS, FrictionParameters
 from .files import read_toml, write_text_atomic
 
 MAX_FRICTION = 1e4  # [N m s/rad], [N m]: beyond any robot joint
+MAX_VELOCITY_EPS = 10.0  # [rad/s] transition velocity: identification fits up to a few rad/s
 _ALLOWED = {"format", "version", "velocity_eps", "viscous", "static", "joints", "robot", "method", "created"}
 
 
 def friction_table(params: FrictionParameters, joint_names: tuple[str, ...] | None = None, **meta) -> dict:
     data = {"format": "leadthrough-friction", "version": 1, **meta,
-            "velocity_eps": params.velocity_eps,
+            "velocity_eps": (float(params.velocity_eps) if np.ndim(params.velocity_eps) == 0
+                             else [float(x) for x in params.velocity_eps]),
             "viscous": [float(x) for x in params.viscous],
             "static": [float(x) for x in params.static]}
     if joint_names is not None:
@@ -47,8 +51,14 @@ def friction_from_table(data: dict, n: int | None = None, source: str = "frictio
         if values.size and float(values.max()) > MAX_FRICTION:
             raise ConfigError(f"{source}.{key}", data[key], f"every entry must be in [0, {MAX_FRICTION:g}] "
                               f"({'N m s/rad' if key == 'viscous' else 'N m'})")
-    eps = _checks.in_range(f"{source}.velocity_eps", data.get("velocity_eps", DEFAULT_VELOCITY_EPS), 0.0, 1.0,
-                           lo_open=True)
+    eps = data.get("velocity_eps", DEFAULT_VELOCITY_EPS)
+    if isinstance(eps, (list, tuple)):
+        eps = _checks.vector(f"{source}.velocity_eps", eps, viscous.size, positive_only=True)
+        if float(eps.max()) > MAX_VELOCITY_EPS:
+            raise ConfigError(f"{source}.velocity_eps", data["velocity_eps"],
+                              f"every entry must be in (0, {MAX_VELOCITY_EPS:g}] (rad/s)")
+    else:
+        eps = _checks.in_range(f"{source}.velocity_eps", eps, 0.0, MAX_VELOCITY_EPS, lo_open=True)
     return FrictionParameters(viscous, static, eps)
 
 

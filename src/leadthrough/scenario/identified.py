@@ -35,7 +35,7 @@ def truth_key(model: RobotModel, pcfg: PlantConfig) -> str:
     truth = {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in asdict(pcfg).items()}
     text = json.dumps({"robot": model.name, "urdf": str(model.urdf_path), "n": model.n,
                        "armature": model.armature.tolist(), "truth": truth,
-                       "simulation": SIMULATION_VERSION, "version": 2},
+                       "simulation": SIMULATION_VERSION, "version": 3},
                       sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()[:16]
 
