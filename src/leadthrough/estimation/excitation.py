@@ -11,13 +11,19 @@ with random amplitudes ``a_il`` (falling as 1/l so accelerations stay moderate) 
 from ``seed``, and a smooth C2 envelope ``e_i(t)``:
 
     0 -> 1 over ``ramp`` (start at rest), 1 for the *fast* part, 1 -> kappa_i, kappa_i for the
-    *slow* part, kappa_i -> 0 over ``ramp`` (end at rest).
+    *slow* part, kappa_i -> lambda_i, lambda_i for the *crawl* part, -> 0 over ``ramp`` (end
+    at rest).
 
 The fast part covers high speeds (up to ``speed_fraction`` of each joint's velocity limit);
 in the slow part each joint's peak speed is ``slow_speed`` (default 0.1 rad/s), so the data
 hold plenty of samples in and just above the 0.01 rad/s linear zone of the static friction:
 below ~0.05 rad/s they show the stiction transition (validation), between 0.05 and 0.1 rad/s
 the static term dominates the friction, which is what separates Fs from Fv in the fit.
+In the crawl part each joint's peak speed is ``crawl_speed`` (default 0.01 rad/s), so the
+data hold long stretches between 1 and 10 mrad/s away from any reversal: there the fit of
+each joint's transition velocity (identification.TransitionFit) sees whether the static
+friction is already fully developed (a sharp transition, e.g. a heavy joint's) or still
+growing (a wide one); without them any width below ~5 mrad/s fits the data equally well.
 Each joint is scaled so that position (inside the limits with ``limit_margin``, and at most
 ``amplitude_max`` from the centre), velocity and acceleration limits hold with margin; the
 bounds are checked on a fine time grid after scaling.
@@ -52,6 +58,8 @@ class ExcitationConfig:
         speed_fraction: peak joint speed as a fraction of ``qd_max`` (fast part).
         acceleration_fraction: peak joint acceleration as a fraction of ``qdd_max``.
         slow_speed: [rad/s] peak joint speed in the slow part.
+        crawl_duration: [s] length of the crawl part (0 for none).
+        crawl_speed: [rad/s] peak joint speed in the crawl part (< slow_speed).
         seed: seed of the random amplitudes and phases.
     """
 
@@ -65,6 +73,8 @@ class ExcitationConfig:
     speed_fraction: float = 0.5
     acceleration_fraction: float = 0.5
     slow_speed: float = 0.1
+    crawl_duration: float = 6.0
+    crawl_speed: float = 0.01
     seed: int = 0
 
     def __post_init__(self):
@@ -79,6 +89,8 @@ class ExcitationConfig:
         _checks.in_range("excitation.acceleration_fraction", self.acceleration_fraction, 0.0, 1.0,
                          lo_open=True)
         _checks.positive("excitation.slow_speed", self.slow_speed)
+        _checks.non_negative("excitation.crawl_duration", self.crawl_duration)
+        _checks.positive("excitation.crawl_speed", self.crawl_speed)
         _checks.integer("excitation.seed", self.seed, 0)
         if self.fast_duration < self.ramp:
             raise ConfigError("excitation.fast_duration", self.fast_duration,
@@ -86,9 +98,10 @@ class ExcitationConfig:
 
     @property
     def duration(self) -> float:
-        """[s] total length: ramp + fast + (ramp + slow) + ramp."""
+        """[s] total length: ramp + fast + (ramp + slow) + (ramp + crawl) + ramp."""
         slow = self.ramp + self.slow_duration if self.slow_duration > 0 else 0.0
-        return self.ramp + self.fast_duration + slow + self.ramp
+        crawl = self.ramp + self.crawl_duration if self.crawl_duration > 0 else 0.0
+        return self.ramp + self.fast_duration + slow + crawl + self.ramp
 
     def validation(self) -> "ExcitationConfig":
         """A different trajectory for validation: other seed and a 1.37x fundamental."""
@@ -127,6 +140,7 @@ class FourierExcitation:
         self._phase = rng.uniform(0.0, 2.0 * np.pi, (n, cfg.harmonics))
         self._amp = amp                                                   # (n, L), rescaled below
         self._kappa = np.ones(n)
+        self._lambda = np.ones(n)
         lo = np.where(np.isfinite(model.q_min), model.q_min, -np.inf)
         hi = np.where(np.isfinite(model.q_max), model.q_max, np.inf)
         room = np.minimum(self.center - lo, hi - self.center) - cfg.limit_margin
@@ -148,9 +162,10 @@ class FourierExcitation:
             peak_qdd = np.abs(qdd).max(axis=0)
             scale = np.min(np.stack([pos_max / peak_q, vel_max / peak_qd, acc_max / peak_qdd]), axis=0)
             self._amp *= scale[:, None]
-            if cfg.slow_duration > 0:
+            if cfg.slow_duration > 0 or cfg.crawl_duration > 0:
                 fast_speed = self._fast_peak_speed()
                 self._kappa = np.minimum(1.0, cfg.slow_speed / fast_speed)
+                self._lambda = np.minimum(1.0, cfg.crawl_speed / fast_speed)
         self._amp *= 0.995  # the grid may miss the exact peak by a hair
 
     # -- evaluation -------------------------------------------------------------------------
@@ -160,28 +175,33 @@ class FourierExcitation:
         sd = (self._amp[None] * self._omega[None, None, :] * np.cos(arg)).sum(axis=-1)
         return np.abs(sd).max(axis=0)
 
-    def _envelope(self, t: np.ndarray):
+    def _levels(self) -> list[tuple[np.ndarray, float]]:
+        """(level (n,), hold [s]) of the fast, slow and crawl parts that are present."""
         cfg = self.config
-        r = cfg.ramp
-        t1 = r + cfg.fast_duration                        # start of fast -> slow
-        t_end = cfg.duration
-        k = self._kappa[None, :]
-        s0, ds0, dds0 = _smoothstep(t / r)                # 0 -> 1
-        e = s0[:, None] * np.ones_like(k)
-        de = (ds0 / r)[:, None] * np.ones_like(k)
-        dde = (dds0 / r ** 2)[:, None] * np.ones_like(k)
+        levels = [(np.ones(self.n), cfg.fast_duration)]
         if cfg.slow_duration > 0:
-            s1, ds1, dds1 = _smoothstep((t - t1) / r)     # 1 -> kappa
-            e = e + (k - 1.0) * s1[:, None]
-            de = de + (k - 1.0) * (ds1 / r)[:, None]
-            dde = dde + (k - 1.0) * (dds1 / r ** 2)[:, None]
-            level = k
-        else:
-            level = np.ones_like(k)
-        s2, ds2, dds2 = _smoothstep((t - (t_end - r)) / r)  # level -> 0
-        e = e - level * s2[:, None]
-        de = de - level * (ds2 / r)[:, None]
-        dde = dde - level * (dds2 / r ** 2)[:, None]
+            levels.append((self._kappa, cfg.slow_duration))
+        if cfg.crawl_duration > 0:
+            levels.append((self._lambda, cfg.crawl_duration))
+        return levels
+
+    def _envelope(self, t: np.ndarray):
+        """(e, e', e'') (len(t), n): 0 -> each level in turn (smoothstep over ``ramp``, then
+        held), -> 0 at the end."""
+        r = self.config.ramp
+        e = np.zeros((t.size, self.n))
+        de = np.zeros_like(e)
+        dde = np.zeros_like(e)
+        previous = np.zeros(self.n)
+        start = 0.0
+        for level, hold in self._levels() + [(np.zeros(self.n), 0.0)]:
+            s, ds, dds = _smoothstep((t - start) / r)
+            step = (level - previous)[None, :]
+            e += step * s[:, None]
+            de += step * (ds / r)[:, None]
+            dde += step * (dds / r ** 2)[:, None]
+            previous = level
+            start += r + hold
         return e, de, dde
 
     def _raw(self, t: np.ndarray):
@@ -224,3 +244,11 @@ class FourierExcitation:
         cfg = self.config
         start = 2 * cfg.ramp + cfg.fast_duration
         return (start, start + cfg.slow_duration) if cfg.slow_duration > 0 else (start, start)
+
+    def crawl_window(self) -> tuple[float, float]:
+        """[s] start and end of the crawl part (empty when there is none)."""
+        cfg = self.config
+        start = cfg.ramp + cfg.fast_duration + (cfg.ramp + cfg.slow_duration if cfg.slow_duration > 0 else 0.0)
+        if cfg.crawl_duration <= 0:
+            return (start, start)
+        return (start + cfg.ramp, start + cfg.ramp + cfg.crawl_duration)

@@ -115,7 +115,7 @@ class TransitionFit:
 
     bounds: tuple[float, float] = (1e-3, 5.0)
     prior: float = DEFAULT_VELOCITY_EPS
-    min_speed: float = 0.005
+    min_speed: float = 0.001
     grid: int = 25
 
     def __post_init__(self):
