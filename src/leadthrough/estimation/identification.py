@@ -1,7 +1,8 @@
 """Friction (and inertial-parameter) identification and Table-2 validation (Secs. 2, 4.1).
 
 Model (eq. 1 with tau_ext = 0):  tau = B(q) qdd + C(q, qd) qd + G(q) + F(qd),
-F_i(qd) = Fv_i qd_i + Fs_i sat(qd_i / eps)   (design.md Sec. 3, eps = 0.01 rad/s).
+F_i(qd) = Fv_i qd_i + Fs_i sat(qd_i / eps_i)   (design.md Sec. 3; eps_i fitted per joint,
+see "Transition velocity" below, or one fixed eps = 0.01 rad/s with ``transition=None``).
 
 Pipeline, on a log of measured (t, q, qd, tau) (:class:`~leadthrough.estimation.datalog.JointLog`):
 
@@ -27,13 +28,26 @@ Pipeline, on a log of measured (t, q, qd, tau) (:class:`~leadthrough.estimation.
    tau_measured - tau_model per joint: mean, max |.| and std in % of the joint's maximum
    torque (``model.tau_max``), the columns of the paper's Table 2.
 
-Samples where a joint is slower than ``min_speed`` (default 0.05 rad/s = 5 eps) anywhere
-within the filter's support are left out of that joint's equations: there the friction is in
-its stiction/transition regime (the force is anything up to Fs and depends on the history;
-the simulated plant's MuJoCo ``frictionloss`` is a soft constraint whose transition is up to
-~0.05 rad/s wide on the light joints), which neither the saturated model nor any static map
-captures, and would bias Fs down and Fv up. The slow part of the excitation still matters:
-just above that speed the static term dominates, which separates Fs from Fv.
+Samples where a joint is slower than ``min_speed`` (default 0.05 rad/s) anywhere within the
+filter's support are left out of that joint's equations in the joint (inertia + friction)
+least squares: around reversals the friction depends on the history (stiction) and, for a
+soft (regularised) Coulomb friction, on the acceleration too, and would bias the inertias.
+
+Transition velocity (:class:`TransitionFit`, :func:`fit_transition`): a regularised
+Coulomb friction is, in steady sliding, Fs sat(qd / eps) with a width eps that differs from
+joint to joint by three orders of magnitude. MuJoCo's ``frictionloss`` (the simulated
+plant) is a soft constraint: its force is f = -(b qd + qdd) / R, clipped at Fs, with
+b = 2 / (dmax timeconst) (solreffriction, default 0.02 s: b = 105 1/s) and
+R = (1 - d) / d invweight0 (solimpfriction d = 0.9; invweight0 the dof's inverse inertia
+when the model was compiled). In steady sliding that is Fs sat(qd / eps) with
+eps = Fs R / b: below 1 mrad/s on a UR10's shoulder, 2.7 mrad/s on its elbow, 0.043, 0.089
+and 1.07 rad/s on its wrists (measured at constant speed, matching the formula). A fixed 0.01 rad/s law
+fits the wide ones wrongly (UR10 wrist 3: Fv 0.709, Fs 0.035 against 0.312, 0.516, with a
+fit RMS of only 0.035 N m) and the sharp ones too softly (the observer then misses most of
+Fs while a heavy joint breaks away, 1 N m on a UR10 shoulder). So each joint's eps is fitted
+(derivative-free, in log eps, NNLS for (Fv, Fs) inside) on its samples faster than
+``TransitionFit.min_speed`` (1 mrad/s: the excitation's crawl part supplies long stretches
+between 1 and 10 mrad/s); where the data cannot tell widths apart the prior is kept.
 
 Torque timing: ``FilterConfig.torque_delay`` advances the logged torque before fitting. The
 simulated plant logs the torque applied over the *last* period with the state at its end,

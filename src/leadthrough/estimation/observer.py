@@ -303,7 +303,7 @@ class MomentumObserver:
         p, beta, tmp, r = self._p, self._beta, self._tmp, self._r_new
         # p_k = B(q_k) qd_k (the binding returns the full symmetric matrix)
         np.dot(pin.crba(model, data, cfg), qd, out=p)
-        # beta_k = tau + C^T qd - G - F,  F = Fv qd + Fs clip(qd / eps, -1, 1)
+        # beta_k = tau + C^T qd - G - F,  F = Fv qd + Fs clip(qd / eps, -1, 1) (eps per joint)
         np.dot(qd, pin.computeCoriolisMatrix(model, data, cfg, qd), out=beta)
         beta += tau
         beta -= pin.computeGeneralizedGravity(model, data, cfg)
