@@ -26,11 +26,13 @@ HOLD_SHARE = 0.10           # of each joint's effort limit
 HOLD_DEFLECTION = 1e-3      # [rad]
 OFF_AXIS = 1e-4             # [m]
 TOOL_TURN = 0.05            # [deg]
-# Goal 1 N. Measured (K = 50 1/s, the paper's gain): Panda 0.86, UR3 0.94, UR5 1.11, UR10 1.25,
-# xArm7 0.91, Z1 0.90, Kinova 0.71, TALOS arm 1.09 N. Most of it is the observer's lag on the
-# hand's 0.2 s ramps and the static friction that takes part of a push before the joints break
-# away (docs/robots.md); the bound stops a regression, the closing note of issue 14 the shortfall.
-FORCE_RMS = 1.3             # [N]
+# Issue 14's goal, 1 N. Measured (K = 50 1/s, the paper's gain; docs/measure_arms.py) with
+# each joint's static-friction transition velocity identified: Panda 0.70, UR3 0.78, UR5 0.87,
+# UR10 0.95, xArm7 0.71, Z1 0.72, Kinova 0.70, TALOS arm 0.62 N (with one fixed 0.01 rad/s
+# width: 0.76, 0.95, 1.11, 1.25, 0.84, 0.90, 0.71, 1.09 N). What is left is mostly the
+# observer's lag on the hand's 0.2 s ramps (~ (75 N/s) / K) and the stiction that takes part of
+# a push before the heavy joints break away (docs/decisions.md, "Friction transition").
+FORCE_RMS = 1.0             # [N]
 
 
 @pytest.fixture(scope="module", params=ARMS)
