@@ -90,6 +90,30 @@ def test_observer_matches_the_python_observer(robot, request):
     assert ObserverStatus.BAD_INPUT in statuses and nat.tared
 
 
+def test_observer_matches_with_a_transition_velocity_per_joint(panda):
+    """Identified friction with one eps per joint (1 mrad/s to 1 rad/s): speeds on both
+    sides of every joint's eps, so both branches of each sat() are compared."""
+    from leadthrough.robot.friction import FrictionParameters
+
+    n = panda.n
+    eps = np.geomspace(1e-3, 1.0, n)
+    friction = FrictionParameters(np.linspace(0.1, 0.5, n), np.linspace(0.3, 1.0, n), velocity_eps=eps)
+    py, nat = _observer_pair(panda, friction)
+    rng = np.random.default_rng(5)
+    q = panda.home.copy()
+    for obs in (py, nat):
+        obs.reset(q, np.zeros(n))
+    seen_inside = np.zeros(n, dtype=bool)
+    for k in range(300):
+        qd = eps * rng.uniform(-3.0, 3.0, n)
+        seen_inside |= np.abs(qd) < eps
+        q = q + 0.004 * qd
+        tau = panda.gravity(q) + rng.standard_normal(n)
+        np.testing.assert_allclose(nat.update(q, qd, tau), py.update(q, qd, tau), atol=TOL, rtol=TOL)
+        _assert_observers_agree(py, nat)
+    assert seen_inside.all()
+
+
 def test_observer_matches_near_a_singularity(panda):
     """The stretched Panda: the damped pseudo-inverse is active in both (DAMPED)."""
     py, nat = _observer_pair(panda, "none")
