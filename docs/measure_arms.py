@@ -6,7 +6,9 @@ For each arm (default: every robot file in src/leadthrough/robots): the Experime
 pushes of scenario/pushes.py (3 translations and 3 rotations with 30 % cross-talk) with the
 given friction parameters, and the largest deflection of any joint under a step of 10 % of its
 effort limit (the plant without friction, 1 s). Prints a Markdown table; tests/test_arms.py
-asserts the same quantities against the issue's goals.
+asserts the same quantities against the issue's goals. "identified" identifies each arm's
+plant once (friction with each joint's transition velocity, and inertias) and caches it
+(scenario/identified.py; ``LEADTHROUGH_CACHE=<empty dir>`` measures from scratch).
 """
 
 from __future__ import annotations
