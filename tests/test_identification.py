@@ -85,6 +85,26 @@ def test_friction_is_recovered_within_10_percent_from_noisy_data(panda, exact_in
     assert result.inertia is None and result.model(panda) is panda
 
 
+def test_each_joints_transition_velocity_is_the_simulated_frictionloss_width(panda, exact_inertia_logs):
+    """MuJoCo's frictionloss is a soft constraint: in steady sliding Fs sat(qd / eps) with
+    eps = Fs R / b, R = (1 - d) / d invweight0, b = 2 / (dmax timeconst) (docs/decisions.md,
+    "Friction transition"). The identified eps matches it within 10 % wherever it is at least
+    2 mrad/s (the crawl part resolves it), and stays below 3 mrad/s where it is sharper."""
+    log, _ = exact_inertia_logs
+    result = identify(panda, preprocess(log, DELAY), IdentificationConfig(method="friction", filter=DELAY))
+    m = Plant(panda, PlantConfig(viscous=VISCOUS, static=STATIC)).mj_model
+    dofs = [m.jnt_dofadr[m.joint(name).id] for name in panda.joint_names]
+    d = m.dof_solimp[dofs, 0]
+    b = 2.0 / (m.dof_solimp[dofs, 1] * m.dof_solref[dofs, 0])
+    theory = STATIC * (1.0 - d) / d * m.dof_invweight0[dofs] / b
+    eps = result.friction.eps_per_joint
+    assert np.ptp(np.log10(theory)) > 1.0            # widths an order of magnitude apart
+    wide = theory >= 2e-3
+    assert wide.sum() >= 4 and (~wide).any()
+    np.testing.assert_allclose(eps[wide], theory[wide], rtol=0.10, err_msg=str((eps, theory)))
+    assert np.all(eps[~wide] < 3e-3), (eps, theory)
+
+
 def test_inertial_correction_reduces_the_gravity_error(panda, biased_inertia_logs):
     log, validation = biased_inertia_logs
     data = preprocess(log, DELAY)
