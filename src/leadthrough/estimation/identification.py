@@ -330,28 +330,28 @@ def fit_transition(y: np.ndarray, qd: np.ndarray, static_column: Callable[[float
     For a given eps the law is linear in (Fv, Fs) >= 0 (NNLS); eps is found derivative-free:
     a log-spaced grid of ``grid`` values over ``bounds``, then a bounded Brent search
     (``scipy.optimize.minimize_scalar``) in log eps between the best grid point's neighbours.
-    Where the data cannot tell eps values apart (every sample faster than eps: the cost is flat
-    to within ``tolerance``, relative), the one nearest ``prior`` (in log) is kept.
+    Where the data cannot tell eps values apart (a plateau: more than three grid steps within
+    ``tolerance``, relative, of the best cost; e.g. every sample faster than eps, or no static
+    term at all), the plateau's value nearest ``prior`` (in log) is kept.
     ``static_column(eps)`` is the static regressor for that eps, filtered like y.
     """
     lo, hi = np.log(bounds[0]), np.log(bounds[1])
     logs = np.linspace(lo, hi, grid)
-    costs = np.array([_nnls_friction(y, qd, static_column(float(np.exp(e))))[1] for e in logs])
+
+    def cost(log_eps: float) -> float:
+        return _nnls_friction(y, qd, static_column(float(np.exp(log_eps))))[1]
+
+    costs = np.array([cost(e) for e in logs])
     best = int(np.argmin(costs))
-    near = np.flatnonzero(costs <= costs[best] * (1.0 + tolerance) + 1e-12)
-    if near.size > 1:
-        pick = int(near[np.argmin(np.abs(logs[near] - np.log(prior)))])
-    else:
-        pick = best
-    log_eps = logs[pick]
-    if pick == best:
-        a, b = logs[max(best - 1, 0)], logs[min(best + 1, grid - 1)]
-        if b > a:
-            sol = optimize.minimize_scalar(
-                lambda e: _nnls_friction(y, qd, static_column(float(np.exp(e))))[1],
-                bounds=(a, b), method="bounded", options={"xatol": 1e-3})
-            if sol.fun < costs[best]:
-                log_eps = float(sol.x)
+    log_eps, best_cost = logs[best], costs[best]
+    a, b = logs[max(best - 1, 0)], logs[min(best + 1, grid - 1)]
+    sol = optimize.minimize_scalar(cost, bounds=(a, b), method="bounded", options={"xatol": 1e-3})
+    if sol.fun < best_cost:
+        log_eps, best_cost = float(sol.x), float(sol.fun)
+    # a plateau (more than the refined bracket within tolerance): the data cannot tell
+    near = np.flatnonzero(costs <= best_cost * (1.0 + tolerance) + 1e-12)
+    if near.size and near.max() - near.min() >= 3:
+        log_eps = float(np.clip(np.log(prior), logs[near.min()], logs[near.max()]))
     eps = float(np.exp(log_eps))
     x, norm = _nnls_friction(y, qd, static_column(eps))
     return float(x[0]), float(x[1]), eps, float(norm / np.sqrt(y.size))
