@@ -23,6 +23,7 @@ using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu
 using Out1 = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
 
 void bind_qp(nb::module_& m);  // bind_qp.cpp
+void bind_stage(nb::module_& m);  // bind_stage.cpp: the motion stage in one call
 
 namespace {
 Out1 view(double* data, std::size_t size, nb::handle owner) { return Out1(data, {size}, owner); }
@@ -35,6 +36,7 @@ NB_MODULE(_native, m) {
   bind_blocks(m);
 
   bind_qp(m);
+  bind_stage(m);
   m.def("allocations_counted", &allocations_counted,
         "Heap allocations made inside the native cycles (counting scopes) since the last reset.");
   m.def("reset_allocations_counted", &reset_allocations_counted);

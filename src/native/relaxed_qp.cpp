@@ -78,4 +78,11 @@ const QPSolution& RelaxedMotionQP::solve(const QP& strict) {
   return second_.ok() ? second_ : first_;
 }
 
+// [m/s^2 or rad/s^2] norm of the (26b) slack of a solution (relaxed_qp.py: RelaxedMotionQP.slack)
+double RelaxedMotionQP::slack(const QPSolution& sol) const {
+  double sum = 0.0;
+  for (int k = 0; k < 6; ++k) sum += sol.x[n + 1 + k] * sol.x[n + 1 + k];
+  return std::sqrt(sum);
+}
+
 }  // namespace leadthrough

@@ -44,7 +44,6 @@ from ..motion.motion_qp import SPEED_MARGIN
 from ..motion.obstacles import Obstacle
 from ..motion.stage import MotionStage, MotionStatus
 from ..motion.task import AxisTask
-from ..motion.task_target import TaskTarget
 from ..robot.model import RobotModel
 from .command import Command, Measurement, Status, overall_status
 from .config import ControllerConfig
@@ -110,7 +109,7 @@ class LeadThroughController:
         self.references = self.motion.references
         self.rest_posture = None
         self.task = task()
-        self.target = TaskTarget()
+        self.target = self.motion.task_target()  # native one-call stage: its own buffer (no copy)
         self.command = Command(q_ref=self.references.q, qd_ref=self.references.qd, u=self.references.u,
                                tcp_position=self.kin.position, tcp_rotation=self.kin.rotation)
         self.events: list[Event] = []

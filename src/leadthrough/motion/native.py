@@ -10,7 +10,8 @@ C++ buffers, updated in place, like the Python blocks' reused arrays.
 
 The obstacle rows (``safety_rows.py``) still read the kinematics' Pinocchio ``data``:
 :attr:`NativeReferenceKinematics.data` runs the Python block's Pinocchio pass on it, at the
-state of the last update, the first time it is read after each update (no obstacles: never).
+state of the last update, the first time it is read after each update (no obstacles: never;
+an update inside the one-call stage, ``native_stage.py``, is seen from the state it left).
 """
 
 from __future__ import annotations
@@ -114,6 +115,7 @@ class NativeReferenceKinematics:
         self._data = model.new_data()
         self._config = np.zeros(model.nq_pinocchio)
         self._data_fresh = False
+        self._data_q, self._data_qd = np.full(n, np.nan), np.full(n, np.nan)  # the state of data
 
     def update(self, q: np.ndarray, qd: np.ndarray) -> None:
         _call(self._core.update, q, qd)
@@ -123,10 +125,13 @@ class NativeReferenceKinematics:
     def data(self) -> pin.Data:
         """Pinocchio's data at the last update (joint Jacobians and their time variation, the
         TCP placement), as the Python block leaves it."""
-        if not self._data_fresh:
+        if not (self._data_fresh and np.array_equal(self._q, self._data_q)
+                and np.array_equal(self._qd, self._data_qd)):
             config = self.model.configuration(self._q, self._config)
             pin.computeJointJacobiansTimeVariation(self.pin_model, self._data, config, self._qd)
             pin.updateFramePlacement(self.pin_model, self._data, self.tcp)
+            self._data_q[:] = self._q
+            self._data_qd[:] = self._qd
             self._data_fresh = True
         return self._data
 

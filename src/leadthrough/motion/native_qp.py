@@ -7,6 +7,8 @@ and solved in C++ (``src/native/motion_qp.cpp`` ... ``redundancy_qp.cpp``) with 
 (:mod:`leadthrough.qp.native`). Their ``qp`` are views of the C++ problems; the recorder
 receives the same problems and solutions as from the Python classes.
 ``MotionStage(..., backend="native")`` uses these when ``qp_backend`` is ``"daqp"``.
+Each ``qp`` takes over the C++ problem's row count when read (the one-call stage,
+``native_stage.py``, builds them without these adapters).
 """
 
 from __future__ import annotations
@@ -21,8 +23,15 @@ from .motion_qp import TASK_ROWS
 from .task_target import TaskTarget
 
 
+def _synced(self) -> NativeQP:
+    """The C++ problem as built last (its row count taken over)."""
+    return self._qp.sync_rows()
+
+
 class NativeMotionQP:
     """Eq. (26); same arguments and attributes as MotionQP."""
+
+    qp = property(_synced)
 
     def __init__(self, n: int, dt: float, config: MotionConfig, max_obstacle_rows: int = 0, recorder=None):
         self.n = n
@@ -32,7 +41,7 @@ class NativeMotionQP:
         self._core = load_native().MotionQP(n, dt, c.clik_kp, c.clik_kd, c.weight_position, c.weight_velocity,
                                             c.task_acceleration, c.task_angular_acceleration, c.v_max, c.w_max,
                                             max_obstacle_rows)
-        self.qp = NativeQP.over(self._core.qp)
+        self._qp = NativeQP.over(self._core.qp)
         self.J_next = self._core.view_J_next()
         self.rhs = self._core.view_rhs()
         self._recorder = recorder
@@ -46,7 +55,7 @@ class NativeMotionQP:
         self._core.build(kin.J, kin.Jdot, kin.jdot_qd, kin.twist, qd, u_lower, u_upper, task.gamma, task.error,
                          task.error_dot, task.feedforward, bool(task.rotational), task.sigma, task.sigma_dot,
                          task.sigma_ref, task.sigma_dot_ref, obstacle_A, obstacle_b, cap)
-        return self.qp.sync_rows()
+        return self._qp.sync_rows()
 
     def solve(self, cycle: int = -1) -> QPSolution:
         sol = solution(self._core.solve())
@@ -58,10 +67,12 @@ class NativeMotionQP:
 class NativeRelaxedMotionQP:
     """(26) with the slack on (26b); same arguments and methods as RelaxedMotionQP."""
 
+    qp = property(_synced)
+
     def __init__(self, n: int, max_rows: int, backend: str = "daqp", recorder=None):
         self.n = n
         self._core = load_native().RelaxedMotionQP(n, max_rows)
-        self.qp = NativeQP.over(self._core.qp)
+        self._qp = NativeQP.over(self._core.qp)
         self._first_qp = NativeQP.over(self._core.first_qp)
         self._strict: NativeQP | None = None  # a native copy of a Python strict QP
         self._recorder = recorder
@@ -101,12 +112,14 @@ class NativeRelaxedMotionQP:
 class NativeBrakingQP:
     """The braking fallback; same arguments and methods as BrakingQP."""
 
+    qp = property(_synced)
+
     def __init__(self, n: int, dt: float, max_obstacle_rows: int, backend: str = "daqp", recorder=None):
         self.n = n
         self.dt = dt
         self._core = load_native().BrakingQP(n, dt, max_obstacle_rows)
-        self.qp = NativeQP.over(self._core.qp)
-        self._attempt_qps = (NativeQP.over(self._core.attempt_qp(0)), self.qp)
+        self._qp = NativeQP.over(self._core.qp)
+        self._attempt_qps = (NativeQP.over(self._core.attempt_qp(0)), self._qp)
         self._recorder = recorder
 
     def solve(self, qd, u_lower, u_upper, obstacle_A, obstacle_b, out: np.ndarray, cycle: int = -1) -> float:
@@ -124,10 +137,12 @@ class NativeBrakingQP:
 class NativeRedundancyQP:
     """Eq. (27); same arguments, attributes and methods as RedundancyQP."""
 
+    qp = property(_synced)
+
     def __init__(self, n: int, dt: float, max_obstacle_rows: int, backend: str = "daqp", recorder=None):
         self.n = n
         self._core = load_native().RedundancyQP(n, dt, max_obstacle_rows)
-        self.qp = NativeQP.over(self._core.qp)
+        self._qp = NativeQP.over(self._core.qp)
         self._recorder = recorder
         self.q_rest: np.ndarray | None = None
         self.rest_gain = 0.0

@@ -130,7 +130,7 @@ class NativeSafetyConstraints:
         self._room = core.view("room")
         self._depth = core.view("depth")
         self.distances = NativePairDistances(core)
-        self.rows = SafetyRows(self.formulation, 0, self._A[:0], self._b[:0], self._link[:0],
+        self._rows = SafetyRows(self.formulation, 0, self._A[:0], self._b[:0], self._link[:0],
                                self._obstacle[:0], self._vertex[:0], self._end[:0],
                                self._distance[:0], self.distances.distance, math.inf, True,
                                self.distances, self._room[:0], self._depth[:0])
@@ -138,12 +138,17 @@ class NativeSafetyConstraints:
     def update(self, q: np.ndarray, qd: np.ndarray, kinematics=None) -> SafetyRows:
         """Rows ``A u <= b`` for ``q`` [rad] and ``qd_k`` [rad/s]. ``kinematics`` is accepted
         for the interface and not read: the core computes its kinematics at (q, qd) itself."""
+        self._core.update(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qd, dtype=float))
+        return self.rows
+
+    @property
+    def rows(self) -> SafetyRows:
+        """The rows of the last update (made here, or inside the one-call stage)."""
         core = self._core
-        count = core.update(np.ascontiguousarray(q, dtype=float), np.ascontiguousarray(qd, dtype=float))
-        rows = self.rows
+        rows = self._rows
         rows.ok = core.ok
         rows.min_distance = core.min_distance
-        return rows_of(self, count)
+        return rows_of(self, core.count, rows)
 
 
 def _gjk_tolerance(query) -> float:

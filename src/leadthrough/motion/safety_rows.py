@@ -485,10 +485,10 @@ def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> np.ndarray:
     return out
 
 
-def rows_of(owner, count: int) -> SafetyRows:
-    """``owner.rows`` made the first ``count`` rows of ``owner``'s buffers (``_A``, ``_b``, ...):
-    SafetyConstraints and its native twin share the layout."""
-    rows = owner.rows
+def rows_of(owner, count: int, rows: SafetyRows | None = None) -> SafetyRows:
+    """``owner.rows`` (or ``rows``) made the first ``count`` rows of ``owner``'s buffers (``_A``,
+    ``_b``, ...): SafetyConstraints and its native twin share the layout."""
+    rows = owner.rows if rows is None else rows
     rows.count = count
     rows.A = owner._A[:count]
     rows.b = owner._b[:count]

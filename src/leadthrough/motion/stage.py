@@ -90,13 +90,17 @@ class MotionStage:
             bounds, references and axis speed cap (``motion/native_rows.py``,
             ``motion/native.py``), with the same interfaces, and the QPs built and solved in C++
             with DAQP's C code when ``config.qp_backend`` is "daqp" (``motion/native_qp.py``).
+        single_call: with the native back end, DAQP and no recorder, :meth:`step` and
+            :meth:`solve` are one native call each (``motion/native_stage.py``, the same
+            blocks composed in C++); False: the blocks are called one by one from here.
 
     Use: :meth:`reset` with the start state, then :meth:`step` every cycle with the task.
     """
 
     def __init__(self, model: RobotModel, dt: float, config: MotionConfig | None = None,
                  safety: SafetyConfig | None = None, obstacles: tuple[Obstacle, ...] = (), *,
-                 velocity_limits=None, acceleration_limits=None, recorder=None, backend: str = "python"):
+                 velocity_limits=None, acceleration_limits=None, recorder=None, backend: str = "python",
+                 single_call: bool = True):
         self.model = model
         self.backend = backend
         Kinematics, Bounds, Cap = ReferenceKinematics, JointAccelerationBounds, AxisSpeedCap
@@ -140,6 +144,16 @@ class MotionStage:
         self.result = MotionResult(u=np.zeros(n))
         self._redundancy_b = np.zeros(max_rows)
         self._no_rows = (None, None)
+        self._native = None  # the one-call stage (native_stage.py)
+        if single_call and backend == "native" and config.qp_backend == "daqp" and recorder is None:
+            from .native_stage import NativeStage
+            self._native = NativeStage(self)
+            self.result = self._native.result
+
+    def task_target(self) -> TaskTarget:
+        """A TaskTarget for :meth:`step`: with the one-call native stage its own buffer (it
+        reaches C++ with no copy), else a new one."""
+        return self._native.target if self._native is not None else TaskTarget()
 
     # -- set-up -------------------------------------------------------------------------------
     def reset(self, q: np.ndarray, qd: np.ndarray | None = None) -> None:
@@ -180,6 +194,12 @@ class MotionStage:
     def step(self, target: TaskTarget, cycle: int = -1) -> MotionResult:
         """One cycle: solve for the task ``target`` (filled at the current references),
         integrate the references (28), (29) and update the kinematics there."""
+        native = self._native
+        if native is not None:  # one native call (native_stage.py)
+            if target is native.target:
+                native.step()
+                return self.result
+            return native.step_with(target)
         start = _perf()
         refs, kin, result = self.references, self.kin, self.result
         if self.safety is not None:
@@ -211,6 +231,8 @@ class MotionStage:
         ``obstacle_room`` [m]: the rows' room at rest (``SafetyRows.room``), for the axis cap;
         ``obstacle_depth`` [m] (``SafetyRows.depth``): gives (27) its row tolerance (see
         ``REDUNDANCY_ROW_TOLERANCE``)."""
+        if self._native is not None:
+            return self._native.solve(u_lower, u_upper, target, obstacle_A, obstacle_b, obstacle_room, obstacle_depth)
         refs, kin, result = self.references, self.kin, self.result
         n = self.n
         if target.has_axis:

@@ -1,0 +1,116 @@
+"""Benchmark: ``MotionStage.step`` in three forms side by side in one run (issue 15).
+
+The Panda near ``bench/cycle.py``'s three boxes, driven by an admittance and an axis task
+(pushes of 15 N along x, y, z in turn, both signs, 2 s each): every cycle each stage gets the
+same push, in turn, so that a shared machine's drift hits them alike. Per ``step`` [us]:
+
+* ``python``: the Python blocks (``backend = "python"``);
+* ``native glue``: the native blocks called one by one from ``motion/stage.py``
+  (``backend = "native", single_call = False``);
+* ``native single call``: one native call (``motion/native_stage.py``), the target the
+  stage's own buffer (``MotionStage.task_target()``);
+* ``native single call, any TaskTarget``: one native call, a plain TaskTarget passed as its
+  arrays and scalars.
+
+    .venv/bin/python -m bench.native_stage [--cycles 10000] [--out bench/native_stage.json]
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from leadthrough.guidance import TranslationAdmittance  # noqa: E402
+from leadthrough.io.robot_files import load_robot  # noqa: E402
+from leadthrough.motion import MotionConfig, MotionStage, SafetyConfig, TaskTarget  # noqa: E402
+from leadthrough.motion.task import AxisTask  # noqa: E402
+
+DT = 0.004
+PUSH = 15.0          # [N]
+SEGMENT = 500        # cycles per axis and sign
+VARIANTS = {"python": ("python", True, False), "native glue": ("native", False, False),
+            "native single call": ("native", True, True),
+            "native single call, any TaskTarget": ("native", True, False)}
+
+
+class Driver:
+    """Admittance -> axis task -> stage (what the controller does around MotionStage.step)."""
+
+    def __init__(self, model, obstacles, backend: str, single_call: bool, own_target: bool):
+        config = MotionConfig(rest_gain=0.5)
+        self.stage = MotionStage(model, DT, config, SafetyConfig(), tuple(obstacles), backend=backend,
+                                 single_call=single_call)
+        q0 = np.asarray(model.home, dtype=float)
+        self.stage.set_rest_posture(q0, config.rest_gain)
+        self.stage.reset(q0)
+        self.target = self.stage.task_target() if own_target else TaskTarget()
+        self.task, self.adm = AxisTask(), TranslationAdmittance(dt=DT)
+        self.start(0)
+
+    def start(self, axis: int) -> None:
+        kin = self.stage.kin
+        self.stage.reset_warm_start()
+        self.task.start(kin.position, kin.rotation, axis, False)
+        self.adm.start(kin.position, axis)
+
+    def step(self, push: float) -> float:
+        kin, f = self.stage.kin, self.adm.filter
+        sigma, sigma_dot = f.sigma, f.sigma_dot
+        self.adm.update(push)
+        self.task.fill(kin, self.target, sigma, sigma_dot, f.sigma, f.sigma_dot)
+        t0 = time.perf_counter()
+        self.stage.step(self.target)
+        t1 = time.perf_counter()
+        self.adm.overwrite_from_position(kin.position, kin.twist[:3])
+        return t1 - t0
+
+
+def run(cycles: int = 10000) -> dict:
+    from bench import cycle
+
+    model = load_robot("panda")
+    drivers = {name: Driver(model, cycle.boxes(), *args) for name, args in VARIANTS.items()}
+    times = {name: np.zeros(cycles) for name in drivers}
+    statuses = {name: np.zeros(cycles, dtype=int) for name in drivers}
+    for k in range(cycles):
+        segment = k // SEGMENT
+        if k % SEGMENT == 0 and k:
+            for d in drivers.values():
+                d.start(segment % 3)
+        push = PUSH if (segment // 3) % 2 == 0 else -PUSH
+        for name, d in drivers.items():
+            times[name][k] = d.step(push)
+            statuses[name][k] = int(d.stage.result.status)
+    ref = drivers["python"].stage.references.q
+    out = {"robot": model.name, "obstacles": len(cycle.boxes()), "cycles": cycles, "load_1min": os.getloadavg()[0]}
+    for name, t in times.items():
+        out[name] = {"median_us": round(float(np.median(t)) * 1e6, 1),
+                     "p99_us": round(float(np.percentile(t, 99)) * 1e6, 1),
+                     "non_optimal_cycles": int(np.count_nonzero(statuses[name])),
+                     "q_ref_vs_python_max": float(np.max(np.abs(drivers[name].stage.references.q - ref)))}
+    out["load_1min_after"] = os.getloadavg()[0]
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--cycles", type=int, default=10000)
+    parser.add_argument("--out", default="bench/native_stage.json")
+    args = parser.parse_args()
+    res = run(args.cycles)
+    text = json.dumps(res, indent=1)
+    print(text)
+    with open(args.out, "w") as f:
+        f.write(text + "\n")
+
+
+if __name__ == "__main__":
+    main()
