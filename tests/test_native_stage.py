@@ -124,8 +124,7 @@ def test_lockstep_down_onto_a_table_agrees(name):
     assert isinstance(loops[2].stage.result, NativeMotionResult)
     assert isinstance(loops[2].target, NativeTaskTarget)
     assert loops[2].stage.safety.rows.count > 0  # the rows were active at the end (rows read after the call)
-    np.testing.assert_array_equal(loops[2].stage.safety.rows.A, loops[1].stage.safety.update(
-        loops[1].stage.references.q, loops[1].stage.references.qd).A)
+    np.testing.assert_array_equal(loops[2].stage.safety.rows.A, loops[1].stage.safety.rows.A)
 
 
 @pytest.mark.parametrize("name", ["panda", "ur5", "xarm7"])
@@ -170,10 +169,11 @@ def test_non_finite_references_have_no_rows_and_brake_alike():
         np.testing.assert_allclose(r.u, results[0].u, atol=TOL, rtol=0.0)  # nan where it is nan
 
 
-@pytest.mark.parametrize("bounds, expected", [((-1e-3, 1e-3), MotionStatus.RELAXED),
-                                              ((1.0, -1.0), MotionStatus.BRAKING)])
-def test_solve_alone_agrees(bounds, expected):
-    """MotionStage.solve at given bounds and rows (the fallbacks), in one call."""
+@pytest.mark.parametrize("bounds, with_rows, expected", [
+    ((-1e-3, 1e-3), False, MotionStatus.RELAXED), ((-1e-3, 1e-3), True, MotionStatus.BRAKING),
+    ((1.0, -1.0), False, MotionStatus.BRAKING), ((1.0, -1.0), True, MotionStatus.BRAKING)])
+def test_solve_alone_agrees(bounds, with_rows, expected):
+    """MotionStage.solve at given bounds, with or without the rows (the fallbacks), in one call."""
     model = robot("panda")
     loops = trio(model, [table_under_the_tool(model)])
     run(loops, [-30.0] * 200)
@@ -183,9 +183,9 @@ def test_solve_alone_agrees(bounds, expected):
         st = lp.stage
         rows = st.safety.update(st.references.q, st.references.qd)
         lp.target.error[3:] = 0.2  # a large orientation error to correct now
-        results.append(st.solve(lo, hi, lp.target, rows.A, rows.b, obstacle_room=rows.room,
-                                obstacle_depth=rows.depth))
-    assert all(r.status is expected for r in results)
+        args = (rows.A, rows.b, -1, rows.room, rows.depth) if with_rows else (None, None)
+        results.append(st.solve(lo, hi, lp.target, *args))
+    assert [r.status for r in results] == [expected] * 3
     for r in results[1:]:
         np.testing.assert_allclose(r.u, results[0].u, atol=TOL, rtol=0.0)
         assert r.slack == pytest.approx(results[0].slack, abs=TOL)
