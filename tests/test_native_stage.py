@@ -115,6 +115,12 @@ def downwards(model, q0, speed=0.25):
     return np.linalg.pinv(kin.J) @ np.array([0.0, 0.0, -speed, 0.0, 0.0, 0.0])
 
 
+def blocked_start(model) -> dict:
+    """Loop arguments: 0.4 m/s down at the start, 5 rad/s^2 per joint to stop with."""
+    q0 = np.asarray(model.home, dtype=float)
+    return {"qd0": downwards(model, q0, 0.4), "acceleration_limits": np.full(model.n, 5.0)}
+
+
 @pytest.mark.parametrize("name", bundled_robot_names())
 def test_lockstep_down_onto_a_table_agrees(name):
     """Pushed down onto a tilted table under the tool (rows active), then released."""
@@ -141,16 +147,13 @@ def test_lockstep_with_three_boxes_and_a_plain_task_target(name):
 
 @pytest.mark.parametrize("name", ["panda", "ur5", "kinova"])
 def test_a_blocked_start_relaxes_and_brakes_alike(name):
-    """Moving fast at a table a few mm below the clearance, with little acceleration to stop
-    with: the motion QP is infeasible (RELAXED), and so are the rows (BRAKING)."""
+    """Moving down at 0.4 m/s towards a table 2 cm inside the rows' activation, with 5 rad/s^2
+    to stop with: the motion QP is infeasible (RELAXED), then the rows too (BRAKING)."""
     model = robot(name)
     q0 = np.asarray(model.home, dtype=float)
-    qd0 = downwards(model, q0)
-    box = table_under_the_tool(model, drop=0.055)
-    loops = trio(model, [box], qd0=qd0, acceleration_limits=np.full(model.n, 0.5))
+    loops = trio(model, [table_under_the_tool(model, drop=0.07)], **blocked_start(model))
     statuses = run(loops, [0.0] * 60)
-    assert MotionStatus.BRAKING in statuses
-    assert MotionStatus.RELAXED in statuses or MotionStatus.BRAKING in statuses
+    assert MotionStatus.RELAXED in statuses and MotionStatus.BRAKING in statuses
 
 
 def test_non_finite_references_have_no_rows_and_brake_alike():
@@ -210,16 +213,14 @@ def test_the_native_target_is_the_buffer_the_call_reads():
 
 def test_the_native_call_allocates_nothing():
     model = robot("panda")
-    q0 = np.asarray(model.home, dtype=float)
-    qd0 = downwards(model, q0)
-    for kwargs in ({}, {"qd0": qd0, "acceleration_limits": np.full(model.n, 0.5)}):
-        drop = 0.055 if kwargs else 0.2
+    for kwargs in ({}, blocked_start(model)):
+        drop = 0.07 if kwargs else 0.2
         loop = Loop(model, "single", [table_under_the_tool(model, drop)], **kwargs)
         loop.step(-30.0)  # first call outside the count
         native.reset_allocations_counted()
         statuses = {loop.step(-30.0).status for _ in range(200)}
         assert native.allocations_counted() == 0, statuses
-    assert MotionStatus.BRAKING in statuses  # the largest problems (softened braking) were counted too
+    assert {MotionStatus.RELAXED, MotionStatus.BRAKING} <= statuses  # the fallbacks were counted too
     # the counter does see allocations
     native._allocate_while_counting(2)
     assert native.allocations_counted() >= 4
