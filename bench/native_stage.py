@@ -12,6 +12,11 @@ same push, in turn, so that a shared machine's drift hits them alike. Per ``step
 * ``native single call, any TaskTarget``: one native call, a plain TaskTarget passed as its
   arrays and scalars.
 
+Also written: the non-optimal (RELAXED, BRAKING) cycles and how far each stage's q_ref [rad]
+ended from the Python and the glue stage's after the run (the pushes drive the arm into the
+boxes for seconds: rounding differences between the back ends, ~1e-14, are amplified along
+such runs; the glue path and the single call run the same C++ in the same order).
+
     .venv/bin/python -m bench.native_stage [--cycles 10000] [--out bench/native_stage.json]
 """
 
@@ -90,12 +95,14 @@ def run(cycles: int = 10000) -> dict:
             times[name][k] = d.step(push)
             statuses[name][k] = int(d.stage.result.status)
     ref = drivers["python"].stage.references.q
+    glue = drivers["native glue"].stage.references.q
     out = {"robot": model.name, "obstacles": len(cycle.boxes()), "cycles": cycles, "load_1min": os.getloadavg()[0]}
     for name, t in times.items():
         out[name] = {"median_us": round(float(np.median(t)) * 1e6, 1),
                      "p99_us": round(float(np.percentile(t, 99)) * 1e6, 1),
                      "non_optimal_cycles": int(np.count_nonzero(statuses[name])),
-                     "q_ref_vs_python_max": float(np.max(np.abs(drivers[name].stage.references.q - ref)))}
+                     "q_ref_vs_python_max": float(np.max(np.abs(drivers[name].stage.references.q - ref))),
+                     "q_ref_vs_native_glue_max": float(np.max(np.abs(drivers[name].stage.references.q - glue)))}
     out["load_1min_after"] = os.getloadavg()[0]
     return out
 
