@@ -13,9 +13,11 @@ same push, in turn, so that a shared machine's drift hits them alike. Per ``step
   arrays and scalars.
 
 Also written: the non-optimal (RELAXED, BRAKING) cycles and how far each stage's q_ref [rad]
-ended from the Python and the glue stage's after the run (the pushes drive the arm into the
-boxes for seconds: rounding differences between the back ends, ~1e-14, are amplified along
-such runs; the glue path and the single call run the same C++ in the same order).
+ended from the Python and the glue stage's after the run. Python and native part at ~1e-9
+after ~560 cycles with 16 rows active and then drift apart (bench/cycle.py's boxes are axis
+aligned: a box face parallel to a capsule has no unique witness point and rounding moves it,
+see GENERIC_TILT in tests/test_native_qp.py); the glue path and the single call run the same
+C++ in the same order and stay identical.
 
     .venv/bin/python -m bench.native_stage [--cycles 10000] [--out bench/native_stage.json]
 """
