@@ -19,7 +19,10 @@ aligned: a box face parallel to a capsule has no unique witness point and roundi
 see GENERIC_TILT in tests/test_native_qp.py); the glue path and the single call run the same
 C++ in the same order and stay identical.
 
-    .venv/bin/python -m bench.native_stage [--cycles 10000] [--out bench/native_stage.json]
+Then, with ``--controller-cycles``, the whole ``LeadThroughController.step`` per back end
+(``bench/cycle.py``'s loop; the native back end's stage is the single call).
+
+    .venv/bin/python -m bench.native_stage [--cycles 10000] [--controller-cycles 2000] [--out bench/native_stage.json]
 """
 
 from __future__ import annotations
@@ -109,12 +112,27 @@ def run(cycles: int = 10000) -> dict:
     return out
 
 
+def controller_cycles(cycles: int) -> dict:
+    """LeadThroughController.step [us] per back end (bench/cycle.py's run), one after the other."""
+    from bench import cycle
+
+    out = {}
+    for backend in ("python", "native"):
+        t = cycle.run(cycles, backend=backend).cycle_time
+        out[backend] = {"cycles": int(t.size), "median_us": round(float(np.median(t)) * 1e6, 1),
+                        "p99_us": round(float(np.percentile(t, 99)) * 1e6, 1)}
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=10000)
+    parser.add_argument("--controller-cycles", type=int, default=2000, help="whole-step comparison (0: skip)")
     parser.add_argument("--out", default="bench/native_stage.json")
     args = parser.parse_args()
     res = run(args.cycles)
+    if args.controller_cycles:
+        res["controller step"] = controller_cycles(args.controller_cycles)
     text = json.dumps(res, indent=1)
     print(text)
     with open(args.out, "w") as f:
