@@ -203,12 +203,20 @@ def test_the_native_target_is_the_buffer_the_call_reads():
     assert target.rotational is True and target.sigma == 0.25 and target.sigma_dot_ref == -1.5
     target.gamma[4] = 1.0
     assert target.has_axis
+    with pytest.raises(AttributeError, match=r"gamma\[:\] = "):
+        target.gamma = np.zeros(6)  # a new array would not be the buffer the call reads
+    target.gamma += 0.0  # in place: the same array assigned back
+    np.testing.assert_array_equal(native_view(stage, "gamma"), [0, 0, 0, 0, 1, 0])
     assert isinstance(MotionStage(model, DT, backend="native", single_call=False).task_target(), TaskTarget)
     assert not isinstance(MotionStage(model, DT, backend="python").task_target(), NativeTaskTarget)
     with pytest.raises(ValueError, match="qp"):
         native.MotionStage(stage.kin._core, None, stage.bounds._core, stage.cap._core,
                            native.MotionQP(3, DT, 1, 1, 1, 1, 1, 1, 1, 1, 0), stage.relaxed._core,
                            stage.braking._core, stage.redundancy._core, stage.references._core, 2.5, 12.0)
+
+
+def native_view(stage, name):
+    return stage._native._core.view(name)
 
 
 def test_the_native_call_allocates_nothing():

@@ -33,19 +33,35 @@ def _scalar(i: int, kind=float):
     return property(get, put)
 
 
+def _array(i: int, name: str):
+    def get(self):
+        return self._arrays[i]
+
+    def put(self, value):  # in-place operators (a -= b) assign the same array back
+        if value is not self._arrays[i]:
+            raise AttributeError(f"NativeTaskTarget.{name} is the native buffer: write into it "
+                                 f"({name}[:] = ...), it cannot be replaced")
+
+    return property(get, put)
+
+
 class NativeTaskTarget(TaskTarget):
     """A TaskTarget over the native stage's TaskBuffer (``stage.hpp``): gamma, error,
     error_dot [m, rad, m/s, rad/s] and feedforward [m/s^2, rad/s^2] (6,) are views written in
     place as for any TaskTarget; rotational, sigma [m or rad], sigma_dot [m/s or rad/s],
-    sigma_ref, sigma_dot_ref read and write the buffer's scalars."""
+    sigma_ref, sigma_dot_ref read and write the buffer's scalars. The arrays cannot be
+    replaced (the call would not see a new one): ``target.gamma = x`` raises AttributeError
+    (``target.gamma += x``, in place, is fine)."""
 
     def __init__(self, core):
         self._core = core
-        self.gamma = core.view("gamma")
-        self.error = core.view("error")
-        self.error_dot = core.view("error_dot")
-        self.feedforward = core.view("feedforward")
+        self._arrays = tuple(core.view(name) for name in ("gamma", "error", "error_dot", "feedforward"))
         self._s = core.view("scalars")
+
+    gamma = _array(0, "gamma")
+    error = _array(1, "error")
+    error_dot = _array(2, "error_dot")
+    feedforward = _array(3, "feedforward")
 
     rotational = _scalar(0, bool)
     sigma = _scalar(1)
