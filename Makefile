@@ -35,9 +35,14 @@ $(CHROMIUM):
 demo: $(STAMP)
 	$(VENV)/bin/leadthrough demo --out out/demo
 
+# Two parts (tests/conftest.py): the bulk on two workers, then the modules that keep time with
+# the wall clock alone; both always run, and the target fails if either failed.
+TEST_ENV := LEADTHROUGH_BROWSER_TESTS=required LEADTHROUGH_RAY_TESTS=required
 test: $(STAMP) $(CHROMIUM)
 	$(VENV)/bin/lint-imports
-	LEADTHROUGH_BROWSER_TESTS=required LEADTHROUGH_RAY_TESTS=required $(PY) -m pytest
+	$(TEST_ENV) $(PY) -m pytest -n 2 --dist loadfile -m "not serial"; bulk=$$?; \
+	$(TEST_ENV) $(PY) -m pytest -m serial; serial=$$?; \
+	test $$bulk -eq 0 -a $$serial -eq 0
 
 # Measures only (no pass/fail); writes bench/results.json, bench/README.md, bench/profile.txt.
 # casadi (qpOASES) and what bench/native builds with come from the `bench` extra, installed on first use.

@@ -1,9 +1,30 @@
-"""Shared fixtures: robot models are built once per test session (URDF + meshes take ~0.3 s)."""
+"""Shared fixtures: robot models are built once per test session (URDF + meshes take ~0.3 s).
+
+``make test`` runs the suite in two parts: everything not marked ``serial`` on two pytest-xdist
+workers (one module per worker at a time), then the ``serial`` modules alone. Serial are the
+modules that keep time with the wall clock: real-time loops, the browser, the robot servers,
+Ctrl-C timing and Ray's own use of the cores; a second worker beside them would make them late.
+"""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+# no per-example deadline: a loaded CI machine (or a second worker) must not fail a property
+settings.register_profile("leadthrough", deadline=None)
+settings.load_profile("leadthrough")
+
+SERIAL_MODULES = frozenset({
+    "test_pendant_app", "test_pendant_franka", "test_pendant_command", "test_pendant_session",
+    "test_drivers_egm", "test_drivers_franka", "test_cli_interrupt", "test_campaign", "test_loop_clock"})
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.module.__name__.rsplit(".", 1)[-1] in SERIAL_MODULES:
+            item.add_marker(pytest.mark.serial)
 
 from leadthrough.robot import RobotModel
 from leadthrough.io.robot_files import load_robot, robot_from_urdf

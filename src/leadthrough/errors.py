@@ -8,6 +8,8 @@ catch one class and print one line.
 
 from __future__ import annotations
 
+import os
+
 from typing import Any, Iterable
 
 
@@ -49,5 +51,11 @@ def choices_text(choices: Iterable[Any]) -> str:
 def _short(value: Any, limit: int = 80) -> str:
     if hasattr(value, "tolist"):  # numpy arrays and scalars read like the TOML they came from
         value = value.tolist()
+    if isinstance(value, os.PathLike):
+        value = os.fspath(value)
     text = repr(value)
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+    if len(text) <= limit:
+        return text
+    if isinstance(value, str) and os.sep in value:  # a path: its end names the file
+        return text[0] + "..." + text[len(text) - limit + 4:]
+    return text[: limit - 3] + "..."
