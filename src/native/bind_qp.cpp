@@ -12,16 +12,14 @@
 #include "alloc_counter.hpp"
 #include "motion_qps.hpp"
 #include "qp.hpp"
+#include "bind_arrays.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
 using namespace leadthrough;
+using namespace leadthrough::arrays;
 
 namespace {
-using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
-using Out1 = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
-using Out2 = nb::ndarray<nb::numpy, double, nb::ndim<2>>;
 using Rows = std::optional<In2>;
 using Limits = std::optional<In1>;
 

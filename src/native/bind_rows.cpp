@@ -17,14 +17,14 @@
 
 #include "alloc_counter.hpp"
 #include "safety_rows.hpp"
+#include "bind_arrays.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
 using namespace leadthrough;
+using namespace leadthrough::arrays;
 
 namespace {
-using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using Points = nb::ndarray<const double, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
 using Triangles = nb::ndarray<const std::int64_t, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
 

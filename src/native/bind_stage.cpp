@@ -11,16 +11,15 @@
 
 #include "alloc_counter.hpp"
 #include "stage.hpp"
+#include "bind_arrays.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
 using namespace leadthrough;
+using namespace leadthrough::arrays;
 
 namespace {
-using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using In2 = nb::ndarray<const double, nb::ndim<2>, nb::c_contig, nb::device::cpu>;
 using Six = nb::ndarray<const double, nb::shape<6>, nb::c_contig, nb::device::cpu>;
-using Out = nb::ndarray<nb::numpy, double>;
 
 void need(bool ok, const std::string& what) {
   if (!ok) throw std::invalid_argument(what);

@@ -11,16 +11,16 @@
 #include "guidance.hpp"
 #include "observer.hpp"
 #include "supervisor.hpp"
+#include "bind_arrays.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
 void bind_rows(nb::module_& m);  // bind_rows.cpp
 using namespace leadthrough;
+using namespace leadthrough::arrays;
 
 void bind_blocks(nb::module_& m);   // bind_blocks.cpp: admittance, joint bounds, references, kinematics
 
-using In1 = nb::ndarray<const double, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
-using Out1 = nb::ndarray<nb::numpy, double, nb::ndim<1>>;
 
 void bind_qp(nb::module_& m);  // bind_qp.cpp
 void bind_stage(nb::module_& m);  // bind_stage.cpp: the motion stage in one call
