@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import tomllib
@@ -216,15 +217,18 @@ def assert_backends_agree(model, scenario, stream, **kwargs):
 # core's rounding-level differences grow there into another trajectory (docs/decisions.md)
 @pytest.mark.parametrize("name", sorted(set(CASES) - {"exp3_convex"}))
 def test_golden_streams_agree(panda, name):
-    """The golden traces' streams through both back ends (test_trace.py holds the default back
-    end to the golden traces themselves)."""
+    """The golden traces' streams through both back ends (test_trace.py holds the Python back
+    end, which recorded them, to the golden traces themselves)."""
     golden, _ = load_trace(GOLDEN / f"{name}.npz")
     assert_backends_agree(panda, scenario_of(name), golden, friction="nominal")
 
 
 def record_stream(scenario, **kwargs):
-    """Run the scenario closed loop with the Python back end; its measurement stream."""
-    session = build_session(scenario, **kwargs)
+    """Run the scenario closed loop with the Python back end (pinned: the default is "native");
+    its measurement stream."""
+    python = ControllerConfig(**{**scenario.controller.__dict__, "backend": "python"})
+    session = build_session(dataclasses.replace(scenario, controller=python), **kwargs)
+    assert session.controller.backend == "python"
     tracer = BlockTracer(session.model.n)
     session.controller.tracer = tracer
     result = session.loop().run(int(round(scenario.duration * scenario.controller.rate_hz)))

@@ -112,6 +112,7 @@ def recorded(tmp_path_factory, panda):
     from leadthrough.scenario import load_scenario, run_scenario
 
     scenario = load_scenario(Path(__file__).parents[1] / "scenarios" / "exp3.toml")
+    scenario = replace(scenario, controller=replace(scenario.controller, backend="python"))  # not the default
     path = tmp_path_factory.mktemp("qp") / "exp3.npz"
     recorder = QPRecorder(path)
     run_scenario(replace(scenario, duration=1.5), recorder=recorder, model=panda)

@@ -1,6 +1,10 @@
 """The scenarios behind the golden traces: short pieces of the paper's experiments (their
 first seconds: the first axis taken and moved, obstacle rows active, plain mode) and a
-fault-injection run, each on the nominal friction so no identification is needed."""
+fault-injection run, each on the nominal friction so no identification is needed.
+
+Every case runs the Python back end (``controller.backend = "python"``, not the default
+"native"): the golden traces are the Python blocks' outputs, the reference specification the
+compiled core is checked against (tests/test_native_*.py)."""
 
 from __future__ import annotations
 
@@ -19,7 +23,7 @@ CASES = {
     "faults": (None, 2.0),
 }
 FAULTS = {
-    "name": "faults", "duration": 2.0, "controller": {"friction": "nominal"},
+    "name": "faults", "duration": 2.0, "controller": {"friction": "nominal", "backend": "python"},
     "operator": [{"from": 0.2, "to": 2.0, "force": [12.0, 3.0, -2.0]}],
     "faults": [{"at": 0.8, "kind": "nan", "signal": "tau", "joint": 2, "cycles": 2},
                {"at": 1.0, "kind": "drop", "cycles": 3},
@@ -32,7 +36,7 @@ FAULTS = {
 def scenario_of(name: str):
     file, duration = CASES[name]
     if file is None:
-        return scenario_from_dict(FAULTS)
+        return scenario_from_dict(FAULTS)  # FAULTS sets backend = "python"
     data = tomllib.loads((SCENARIOS / file).read_text())
     if name == "exp1_rotation":  # the first rotation segment alone, from rest at the start pose
         rotation = [s for s in data["operator"] if s.get("orientation")][0]
@@ -44,6 +48,7 @@ def scenario_of(name: str):
     for s in data["operator"]:
         s["to"] = min(s["to"], duration)
     data.setdefault("controller", {})["friction"] = "nominal"
+    data["controller"]["backend"] = "python"  # the reference specification (module docstring)
     if name == "exp3":  # the trace from before the convex link geometry (issue 14): capsules
         data["controller"]["link_geometry"] = "capsules"
     return scenario_from_dict(data, base_dir=SCENARIOS)

@@ -31,7 +31,7 @@ RATE_RANGE_HZ = (50.0, 2000.0)
 # "python": the blocks of this package (the specification); "native": the compiled core
 # (leadthrough._native, src/native/) for the blocks it has, the Python blocks for the rest
 BACKENDS = ("python", "native")
-DEFAULT_BACKEND = "python"
+DEFAULT_BACKEND = "native"
 
 
 @dataclass(frozen=True)
@@ -43,12 +43,13 @@ class ControllerConfig:
         accurate: the paper's accurate mode (voting, state machine, one axis); False is the
             plain 6-D admittance of Experiment 4.
         observer, voting, admittance, motion, safety, supervisor: the blocks' configs.
-        backend: "python" (default, the readable specification) or "native" (the compiled
-            core, src/native/, for every block of step(): observer, voting, state machine,
-            admittance, task, kinematics, joint bounds, obstacle rows, the QPs with DAQP's C
-            code, references, the supervisor's sample check; the controller's glue stays
-            Python). Both take the same validated configs and give the same results
-            (tests/test_native_*.py; docs/decisions.md "Native core" for the tolerances).
+        backend: "native" (default: the compiled core, src/native/, for every block of
+            step(): observer, voting, state machine, admittance, task, kinematics, joint
+            bounds, obstacle rows, the QPs with DAQP's C code, references, the supervisor's
+            sample check; the controller's glue stays Python) or "python" (the readable
+            specification, which the golden traces were recorded with). Both take the same
+            validated configs and give the same results (tests/test_native_*.py;
+            docs/decisions.md "Native core" for the tolerances and "Native by default").
     """
 
     rate_hz: float = 250.0
