@@ -410,3 +410,14 @@ def test_hostile_samples_give_the_same_commands(panda):
         assert (s2, o2, st2, e2) == (s1, o1, st1, e1), k
         np.testing.assert_allclose(q2, q1, atol=TOL, rtol=0)
         np.testing.assert_allclose(qd2, qd1, atol=TOL, rtol=0)
+
+
+def test_native_is_the_default_back_end(panda):
+    """ControllerConfig, a scenario without a backend key and the golden cases: "native" by
+    default, "python" where the reference is pinned (tests/golden/golden_cases.py)."""
+    assert ControllerConfig().backend == "native"
+    scenario = scenario_from_dict({"name": "d", "duration": 1.0})
+    assert scenario.controller.backend == "native"
+    ctrl = LeadThroughController(panda, scenario.controller)
+    assert ctrl.backend == "native" and isinstance(ctrl.observer, NativeMomentumObserver)
+    assert {scenario_of(name).controller.backend for name in CASES} == {"python"}
