@@ -196,7 +196,7 @@ class Planner:
         stage = MotionStage(model, dt, cfg.motion, cfg.safety,
                             self.setup.obstacles if obstacles else (),
                             velocity_limits=model.qd_max * self._margin,
-                            acceleration_limits=model.qdd_max * self._margin)
+                            acceleration_limits=model.qdd_max * self._margin, backend=cfg.backend)
         stage.set_rest_posture(np.array(w.q), cfg.motion.rest_gain)  # the null space drifts to the taught arm
         pulling = cfg.motion.rest_gain > 0.0
         stage.reset(q0)
