@@ -12,6 +12,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import sys
 import tomllib
@@ -216,15 +217,18 @@ def assert_backends_agree(model, scenario, stream, **kwargs):
 # core's rounding-level differences grow there into another trajectory (docs/decisions.md)
 @pytest.mark.parametrize("name", sorted(set(CASES) - {"exp3_convex"}))
 def test_golden_streams_agree(panda, name):
-    """The golden traces' streams through both back ends (test_trace.py holds the default back
-    end to the golden traces themselves)."""
+    """The golden traces' streams through both back ends (test_trace.py holds the Python back
+    end, which recorded them, to the golden traces themselves)."""
     golden, _ = load_trace(GOLDEN / f"{name}.npz")
     assert_backends_agree(panda, scenario_of(name), golden, friction="nominal")
 
 
 def record_stream(scenario, **kwargs):
-    """Run the scenario closed loop with the Python back end; its measurement stream."""
-    session = build_session(scenario, **kwargs)
+    """Run the scenario closed loop with the Python back end (pinned: the default is "native");
+    its measurement stream."""
+    python = ControllerConfig(**{**scenario.controller.__dict__, "backend": "python"})
+    session = build_session(dataclasses.replace(scenario, controller=python), **kwargs)
+    assert session.controller.backend == "python"
     tracer = BlockTracer(session.model.n)
     session.controller.tracer = tracer
     result = session.loop().run(int(round(scenario.duration * scenario.controller.rate_hz)))
@@ -406,3 +410,14 @@ def test_hostile_samples_give_the_same_commands(panda):
         assert (s2, o2, st2, e2) == (s1, o1, st1, e1), k
         np.testing.assert_allclose(q2, q1, atol=TOL, rtol=0)
         np.testing.assert_allclose(qd2, qd1, atol=TOL, rtol=0)
+
+
+def test_native_is_the_default_back_end(panda):
+    """ControllerConfig, a scenario without a backend key and the golden cases: "native" by
+    default, "python" where the reference is pinned (tests/golden/golden_cases.py)."""
+    assert ControllerConfig().backend == "native"
+    scenario = scenario_from_dict({"name": "d", "duration": 1.0})
+    assert scenario.controller.backend == "native"
+    ctrl = LeadThroughController(panda, scenario.controller)
+    assert ctrl.backend == "native" and isinstance(ctrl.observer, NativeMomentumObserver)
+    assert {scenario_of(name).controller.backend for name in CASES} == {"python"}
