@@ -48,7 +48,7 @@ test: $(STAMP) $(CHROMIUM)
 # casadi (qpOASES) and what bench/native builds with come from the `bench` extra, installed on first use.
 bench: $(STAMP)
 	$(PY) -c "import casadi, nanobind, importlib.metadata as m; m.version('cmeel-qpoases')" 2>/dev/null \
-		|| $(PY) -m pip install --quiet -e ".[test,bench]"
+		|| $(PY) -m pip install --quiet --no-build-isolation -e ".[test,bench]"
 	$(PY) bench/run.py --out bench
 
 clean:

@@ -583,12 +583,11 @@ def write_readme(results: dict, path: Path, command: str) -> None:
           "hypervisor steal (the vCPU taken away), so its tail is not clean either when steal is high. The instrumented profile wraps "
           "compiled calls so their time is not charged to the calling Python function.", "",
           "Back ends (issue 15): the cycle stage runs the same workload with `backend = \"python\"` and "
-          "`backend = \"native\"` one after the other in one run. The native back end runs the observer, "
-          "voting, the state machine and the supervisor's sample check in C++ (`src/native/`) and everything "
-          "else in the Python blocks, so its cycle is bounded below by the Python motion stage. The *floor* "
-          "is the cycle's compiled library calls alone (Pinocchio, coal, DAQP, LAPACK; profile part B, each "
-          "call timed around itself), summed per cycle: what a cycle with no Python and no binding work of "
-          "ours would still cost.", "",
+          "`backend = \"native\"` one after the other in one run. The native back end runs every block in "
+          "C++ (`src/native/`; the motion stage in one call) with the controller's glue, the rest of the "
+          "supervisor and the Command in Python. The *floor* is the Python cycle's compiled library calls "
+          "alone (Pinocchio, coal, DAQP, LAPACK; profile part B, each call timed around itself, cProfile's "
+          "per-call cost included), summed per cycle: an upper bound, which the native cycle now beats.", "",
           "## Machine", "",
           f"- CPU: {m['cpu']} ({m['cpu_mhz']} MHz), {m['logical_cpus']} logical CPUs ({m['usable_cpus']} usable)",
           f"- {m['platform']}, Python {m['python']}, OPENBLAS_NUM_THREADS={m['blas_threads']}",
