@@ -2,6 +2,7 @@
 while another process writes as fast as it can (the sequence lock)."""
 
 import multiprocessing
+import time
 
 import numpy as np
 import pytest
@@ -30,18 +31,20 @@ def test_the_snapshot_layout_fits_the_arm():
     assert dict(HAND_FIELDS)["handle_wxyz"] == 4
 
 
-def _writer(block: SharedBlock, count: int) -> None:
+def _writer(block: SharedBlock, count: int, burst: int) -> None:
     values = block.local
     for k in range(1, count + 1):
         values[:] = k  # every field of write k holds k
         block.publish()
+        if k % burst == 0:
+            time.sleep(0.001)  # like a loop between cycles: a reader's copy can complete only in a gap
 
 
 def test_reads_are_never_torn_while_another_process_writes():
     ctx = multiprocessing.get_context("spawn")
     block = SharedBlock([("x", 200_000)], ctx)  # large: a copy takes long enough to overlap writes
-    count = 1500
-    writer = ctx.Process(target=_writer, args=(block, count))
+    count, burst = 1500, 10
+    writer = ctx.Process(target=_writer, args=(block, count, burst))
     writer.start()
     seen = set()
     out = np.empty(block.size)

@@ -5,7 +5,9 @@ writer and any number of readers. A sequence lock makes every read a consistent 
 write, and the writer never waits for a reader: the control loop publishes its snapshot in
 one copy per cycle whatever the page does. (The counter is odd while a write is under way;
 a reader retries when it saw an odd counter or the counter changed during its copy. Stores
-are not reordered on x86-64, the platform of this project.)
+are not reordered on x86-64, the platform of this project.) Writes back to back with no gap
+would starve a reader, which can only finish a copy between two writes; the loop writes
+once per cycle.
 
 Two blocks exist: :data:`HAND_FIELDS`, written by the page (the handle, the enabling device,
 the orientation flag, a heartbeat), read by the loop's hand; and :func:`snapshot_fields`,
