@@ -18,6 +18,7 @@ import math
 import queue
 import time
 
+from ..controller.supervisor import SupervisorConfig
 from ..events import EventKind
 from ..loop.clock import RealTimeClock
 from ..loop.observer import LoopObserver
@@ -58,7 +59,8 @@ class PendantObserver(LoopObserver):
         self._late_before = 0  # late cycles of the loops that ended
         self._cycles = 0
         self._overruns = 0
-        self._deadline, self._overrun_limit, self._in_a_row = math.inf, 3, 0  # set by on_start
+        # set by on_start
+        self._deadline, self._overrun_limit, self._in_a_row = math.inf, SupervisorConfig().overrun_limit, 0
         self._notify_overruns = False
         self._window_start = -math.inf
         self._window_max = self._last_max = 0.0
@@ -105,7 +107,7 @@ class PendantObserver(LoopObserver):
         self.loop = loop
         supervisor = getattr(loop.controller, "supervisor", None)  # replay's player has none
         self._deadline = supervisor.deadline if supervisor is not None else loop.robot.period
-        self._overrun_limit = supervisor.config.overrun_limit if supervisor is not None else 3
+        self._overrun_limit = supervisor.config.overrun_limit if supervisor is not None else SupervisorConfig().overrun_limit
         self._in_a_row = 0
         # a real robot's controller brakes for overruns and says so; the simulated robot waits
         # for every command (RealTimeClock), so its overruns are only counted and told here
