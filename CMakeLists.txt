@@ -45,7 +45,7 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE
   src/native/module.cpp
   src/native/observer.cpp
   src/native/guidance.cpp
-  src/native/supervisor.cpp
+  src/native/supervisor.cpp src/native/bind_supervisor.cpp
   src/native/distances.cpp src/native/safety_rows.cpp src/native/bind_rows.cpp
   src/native/alloc_counter.cpp
   # the QPs (26), (27) and their fallbacks, solved by DAQP's C code

@@ -20,9 +20,16 @@ see GENERIC_TILT in tests/test_native_qp.py); the glue path and the single call 
 C++ in the same order and stay identical.
 
 Then, with ``--controller-cycles``, the whole ``LeadThroughController.step`` per back end
-(``bench/cycle.py``'s loop; the native back end's stage is the single call).
+(``bench/cycle.py``'s loop; the native back end's stage is the single call): ``python``,
+``native, Python supervisor`` (the native back end with the Python Supervisor swapped in) and
+``native`` (its supervisor in C++, controller/native.py), each run ``--repeats`` times in turn;
+``front_median_us``, ``front_p99_us``: the cycle's first block (the measurement check, the
+observer, the wrench check).
+And the supervisor alone: check_measurement + check_wrench + check_cycle per cycle [us], Python
+and native called in turn on the same samples. ``--cycles 0`` skips the stage comparison.
 
-    .venv/bin/python -m bench.native_stage [--cycles 10000] [--controller-cycles 2000] [--out bench/native_stage.json]
+    .venv/bin/python -m bench.native_stage [--cycles 10000] [--controller-cycles 2000] [--repeats 2]
+        [--out bench/native_stage.json]
 """
 
 from __future__ import annotations
@@ -112,27 +119,79 @@ def run(cycles: int = 10000) -> dict:
     return out
 
 
-def controller_cycles(cycles: int) -> dict:
-    """LeadThroughController.step [us] per back end (bench/cycle.py's run), one after the other."""
+def _python_supervisor(controller) -> None:
+    from leadthrough.controller.supervisor import Supervisor
+
+    controller.supervisor = Supervisor(controller.model, controller.dt, controller.config.supervisor)
+
+
+CONTROLLER_VARIANTS = {"python": ("python", None), "native, Python supervisor": ("native", _python_supervisor),
+                       "native": ("native", None)}
+
+
+def _stats(t: np.ndarray) -> dict:
+    return {"median_us": round(float(np.median(t)) * 1e6, 1), "p99_us": round(float(np.percentile(t, 99)) * 1e6, 1)}
+
+
+def controller_cycles(cycles: int, repeats: int = 2) -> dict:
+    """LeadThroughController.step [us] per variant (bench/cycle.py's run), the variants in turn,
+    ``repeats`` times (a shared machine's drift hits them alike)."""
     from bench import cycle
 
+    times = {name: [] for name in CONTROLLER_VARIANTS}
+    front = {name: [] for name in CONTROLLER_VARIANTS}
+    for _ in range(repeats):
+        for name, (backend, instrument) in CONTROLLER_VARIANTS.items():
+            run_ = cycle.run(cycles, backend=backend, instrument=instrument)
+            times[name].append(run_.cycle_time)
+            front[name].append(run_.block_time[:, 0])
     out = {}
-    for backend in ("python", "native"):
-        t = cycle.run(cycles, backend=backend).cycle_time
-        out[backend] = {"cycles": int(t.size), "median_us": round(float(np.median(t)) * 1e6, 1),
-                        "p99_us": round(float(np.percentile(t, 99)) * 1e6, 1)}
+    for name in CONTROLLER_VARIANTS:
+        t = np.concatenate(times[name])
+        f = _stats(np.concatenate(front[name]))
+        out[name] = {"cycles": int(t.size), **_stats(t), "front_median_us": f["median_us"], "front_p99_us": f["p99_us"]}
     return out
+
+
+def supervisor_calls(cycles: int) -> dict:
+    """check_measurement + check_wrench + check_cycle [us] per cycle, Python and native in turn."""
+    from leadthrough.controller import Measurement
+    from leadthrough.controller.native import NativeSupervisor
+    from leadthrough.controller.supervisor import Supervisor
+
+    model = load_robot("panda")
+    sups = {"python": Supervisor(model, DT), "native": NativeSupervisor(model, DT)}
+    q = np.array(model.home, dtype=float)
+    for s in sups.values():
+        s.reset(q)
+    rng = np.random.default_rng(0)
+    times = {name: np.zeros(cycles) for name in sups}
+    wrench = np.zeros(6)
+    perf = time.perf_counter
+    for k in range(cycles):
+        q = q + rng.normal(0.0, 2e-4, model.n)
+        m = Measurement(t=(k + 1) * DT, q=q, qd=rng.normal(0.0, 0.1, model.n), tau=rng.normal(0.0, 5.0, model.n))
+        wrench[:] = rng.normal(0.0, 5.0, 6)
+        for name, s in sups.items():
+            t0 = perf()
+            s.check_measurement(m)
+            s.check_wrench(m.t, wrench)
+            s.check_cycle(m.t, 0.0005)
+            times[name][k] = perf() - t0
+    return {name: _stats(t) for name, t in times.items()}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cycles", type=int, default=10000)
     parser.add_argument("--controller-cycles", type=int, default=2000, help="whole-step comparison (0: skip)")
+    parser.add_argument("--repeats", type=int, default=2, help="runs of each controller variant, in turn")
     parser.add_argument("--out", default="bench/native_stage.json")
     args = parser.parse_args()
-    res = run(args.cycles)
+    res = run(args.cycles) if args.cycles else {}
     if args.controller_cycles:
-        res["controller step"] = controller_cycles(args.controller_cycles)
+        res["controller step"] = controller_cycles(args.controller_cycles, args.repeats)
+        res["supervisor checks per cycle"] = supervisor_calls(10 * args.controller_cycles)
     text = json.dumps(res, indent=1)
     print(text)
     with open(args.out, "w") as f:

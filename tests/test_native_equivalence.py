@@ -324,8 +324,9 @@ def test_the_same_errors_in_either_back_end(panda, backend):
 
 
 def test_supervisor_matches_the_python_supervisor(panda):
-    """Good samples take the native path; stale, missed, jumping, non-finite, out-of-range and
-    near-limit samples fall through to the Python checks: the same outcomes and events."""
+    """Every check runs in C++ (tests/test_native_supervisor.py in depth): stale, missed,
+    jumping, non-finite, out-of-range and near-limit float samples never take the Python
+    type-checking path, and give the same outcomes and events."""
     from leadthrough.controller.native import NativeSupervisor
     from leadthrough.controller.supervisor import Supervisor
 
@@ -335,14 +336,13 @@ def test_supervisor_matches_the_python_supervisor(panda):
     q0 = np.array(panda.home, dtype=float)
     py.reset(q0)
     nat.reset(q0)
-    fast = 0
-    calls = nat._fast
+    converted = 0
+    other = nat._check_other
     def counting(*args):
-        nonlocal fast
-        ok = calls(*args)
-        fast += ok
-        return ok
-    nat._fast = counting
+        nonlocal converted
+        converted += 1
+        return other(*args)
+    nat._check_other = counting
     m = Measurement.zeros(panda.n)
     t, q = 0.0, q0.copy()
     for k in range(3000):
@@ -364,8 +364,11 @@ def test_supervisor_matches_the_python_supervisor(panda):
         if py.stopped:
             py.reset(q)
             nat.reset(q)
-    assert nat.pop_events() == py.pop_events()
-    assert 2000 < fast < 3000
+    events = py.pop_events()
+    assert nat.pop_events() == events
+    assert {"stale", "missed_samples", "jump", "joint_near_limit", "non_finite", "out_of_range"} <= \
+        {str(e.kind) for e in events}
+    assert converted == 0
 
 
 def test_hostile_samples_give_the_same_commands(panda):

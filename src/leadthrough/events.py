@@ -37,6 +37,8 @@ class EventKind(enum.StrEnum):
     ROWS_UNAVAILABLE = "rows_unavailable"
     REFERENCES_NON_FINITE = "references_non_finite"
     PROTECTIVE_STOP_RESET = "protective_stop_reset"
+    # the native supervisor's event queue was full: ``dropped`` events were lost (controller/native.py)
+    EVENTS_DROPPED = "events_dropped"
     # the robot side
     FAULT_INJECTED = "fault_injected"
     SIMULATION_UNSTABLE = "simulation_unstable"

@@ -10,7 +10,6 @@
 #include "alloc_counter.hpp"
 #include "guidance.hpp"
 #include "observer.hpp"
-#include "supervisor.hpp"
 #include "bind_arrays.hpp"
 
 namespace nb = nanobind;
@@ -24,6 +23,7 @@ void bind_blocks(nb::module_& m);   // bind_blocks.cpp: admittance, joint bounds
 
 void bind_qp(nb::module_& m);  // bind_qp.cpp
 void bind_stage(nb::module_& m);  // bind_stage.cpp: the motion stage in one call
+void bind_supervisor(nb::module_& m);  // bind_supervisor.cpp: the safety supervisor
 
 namespace {
 Out1 view(double* data, std::size_t size, nb::handle owner) { return Out1(data, {size}, owner); }
@@ -37,6 +37,7 @@ NB_MODULE(_native, m) {
 
   bind_qp(m);
   bind_stage(m);
+  bind_supervisor(m);
   m.def("allocations_counted", &allocations_counted,
         "Heap allocations made inside the native cycles (counting scopes) since the last reset.");
   m.def("reset_allocations_counted", &reset_allocations_counted);
@@ -137,30 +138,5 @@ NB_MODULE(_native, m) {
       .def("view_n", [](nb::handle h) {
              auto& f = self_of<AxisStateMachine>(h);
              return view(f.n.data(), 6, h);
-           });
-
-  nb::class_<SupervisorCheck>(m, "SupervisorCheck")
-      .def("__init__", [](SupervisorCheck* self, In1 q_center, In1 half_range, In1 jump_rate, double jump_slack,
-                          double warning, double dt) {
-             const std::size_t n = q_center.shape(0);
-             if (half_range.shape(0) != 3 * n || jump_rate.shape(0) != n)
-               throw std::invalid_argument("half_range must have 3 n entries, jump_rate n");
-             new (self) SupervisorCheck(static_cast<int>(n), q_center.data(), half_range.data(), jump_rate.data(),
-                                        jump_slack, warning, dt);
-           }, "q_center"_a, "half_range"_a, "jump_rate"_a, "jump_slack"_a, "warning"_a, "dt"_a)
-      .def("fast", [](SupervisorCheck& c, double t, In1 q, In1 qd, In1 tau, bool has_last, double last_t,
-                      double good_t) {
-             const std::size_t n = c.n;
-             if (q.shape(0) != n || qd.shape(0) != n || tau.shape(0) != n) return false;
-             CountingScope scope;
-             return c.fast(t, q.data(), qd.data(), tau.data(), has_last, last_t, good_t);
-           })
-      .def("view_last_q", [](nb::handle h) {
-             auto& c = self_of<SupervisorCheck>(h);
-             return view(c.last_q.data(), c.last_q.size(), h);
-           })
-      .def("view_near", [](nb::handle h) {
-             auto& c = self_of<SupervisorCheck>(h);
-             return nb::ndarray<nb::numpy, bool, nb::ndim<1>>(reinterpret_cast<bool*>(c.near.data()), {c.near.size()}, h);
            });
 }

@@ -1,9 +1,22 @@
-"""The supervisor of the native back end: :class:`NativeSupervisor` is the Python
-:class:`~leadthrough.controller.supervisor.Supervisor` with its measurement check's common case
-in C++ (``src/native/supervisor.cpp``): a sample that is well formed, finite, in range, on time,
-with no jump and no joint near a limit passes in one native call. Any other sample goes through
-the Python check, unchanged, which raises the events with their details (the native check
-changes no state unless the sample passes)."""
+"""The supervisor of the native back end: :class:`NativeSupervisor` runs every check of the
+Python :class:`~leadthrough.controller.supervisor.Supervisor`, its specification, in C++
+(``src/native/supervisor.cpp``): the same checks in the same order, the same outcomes, latches
+and counters, and the same events (kinds, times and info dicts) — tests/test_native_supervisor.py
+runs both in lockstep.
+
+What stays in Python is the binding boundary: a sample whose time is not a float or whose q, qd,
+tau are not float64 vectors of n entries is type-checked here as the Python supervisor does it
+(``malformed``; well-formed integer or float32 arrays are converted to float64 and checked
+natively; time stamps are converted to float [s]).
+
+Events: the C++ checks write plain structs into a queue of fixed capacity (``event_capacity``,
+allocated once: the checks allocate nothing); they become :class:`~leadthrough.events.Event`
+objects when read (:meth:`pop_events`, :attr:`events`). A notes' info (``note``, ``stop`` with
+info) is kept here, the note's place in the queue in C++. A full queue keeps its oldest events
+and counts the others: the next read appends one ``events_dropped`` event (info ``dropped``,
+``capacity``; dated by the first dropped event) and adds the count to :attr:`events_dropped`.
+The controller reads the events every cycle, far below the capacity.
+"""
 
 from __future__ import annotations
 
@@ -11,39 +24,206 @@ import math
 
 import numpy as np
 
+from ..events import Event, EventKind
 from ..robot.native import load_native
 from .supervisor import Outcome, Supervisor, SupervisorConfig
 
-_NAN = math.nan
+EVENT_CAPACITY = 1024
+_OUTCOMES = tuple(Outcome)  # by value
+_HOLD, _STOP = 1, 2          # the event outcomes of supervisor.hpp (SupervisorEventOutcome)
 
 
-class NativeSupervisor(Supervisor):
-    def __init__(self, model, dt: float, config: SupervisorConfig | None = None):
-        super().__init__(model, dt, config)
-        core = load_native().SupervisorCheck(np.ascontiguousarray(self._q_center, dtype=float),
-                                             np.ascontiguousarray(self._half_range, dtype=float),
-                                             np.ascontiguousarray(self._jump_rate, dtype=float),
-                                             float(self.config.jump_slack), float(self._warning), float(dt))
-        last_q, near = core.view_last_q(), core.view_near()
-        last_q[:] = self._last_q
-        near[:] = self._near
-        self._last_q, self._near = last_q, near   # the Python checks write the same buffers
-        self._fast = core.fast
+def _kinds():
+    names = load_native().SUPERVISOR_EVENT_KINDS
+    return names, {name: code for code, name in enumerate(names) if name != "note"}, names.index("note")
+
+
+class NativeSupervisor:
+    """The supervisor with its checks in C++; the interface of :class:`Supervisor`.
+
+    ``event_capacity`` [events]: the size of the native event queue (events between two reads).
+    ``events_dropped`` [events]: how many events a full queue could not hold (also reported as
+    ``events_dropped`` events).
+    """
+
+    def __init__(self, model, dt: float, config: SupervisorConfig | None = None, *,
+                 event_capacity: int = EVENT_CAPACITY):
+        spec = Supervisor(model, dt, config)  # the thresholds, computed by the specification
+        self.config, self.dt, self.deadline = spec.config, spec.dt, spec.deadline
+        self.q_min, self.q_max, self.warn_min, self.warn_max = spec.q_min, spec.q_max, spec.warn_min, spec.warn_max
+        self.qd_limit, self.qd_max, self.tau_limit = spec.qd_limit, spec.qd_max, spec.tau_limit
+        self.joint_names = spec.joint_names
+        self._n, self._shape = spec._n, spec._shape
+        cfg = self.config
+
+        def vec(x):
+            return np.ascontiguousarray(x, dtype=float)
+
+        if isinstance(event_capacity, bool) or not isinstance(event_capacity, int) or event_capacity < 1:
+            raise ValueError(f"event_capacity = {event_capacity!r}: must be an integer >= 1")
+        self._names, self._codes, self._note_code = _kinds()
+        self._core = core = load_native().Supervisor(
+            vec(spec._q_center), vec(spec._half_range), vec(spec.q_min), vec(spec.q_max), vec(spec.warn_min),
+            vec(spec.warn_max), vec(spec.qd_limit), vec(spec.tau_limit), vec(spec._jump_rate), float(dt),
+            float(spec.deadline), float(cfg.max_force), float(cfg.max_moment), float(cfg.jump_slack),
+            float(spec._warning), int(cfg.bad_sample_limit), int(cfg.overrun_limit), event_capacity)
+        self._check, self._wrench, self._cycle = core.check_measurement, core.check_wrench, core.check_cycle
+        self._last_q, self._near = core.view_last_q(), core.view_near()  # views of the C++ buffers
+        self._signal_bits = load_native().SUPERVISOR_SIGNAL_BITS
+        self._notes: list[tuple[EventKind, dict]] = []  # kind and info of the queued notes, by index
+        self._events: list[Event] = []
+        self._external_cause = None
+        self.events_dropped = 0
+
+    # -- the latches and counters (C++) --------------------------------------------------------
+    @property
+    def stopped(self) -> bool:
+        return self._core.stopped
+
+    @property
+    def sample_ok(self) -> bool:
+        return self._core.sample_ok
+
+    @property
+    def bad_samples(self) -> int:
+        return self._core.bad_samples
+
+    @property
+    def overruns(self) -> int:
+        return self._core.overruns
+
+    @property
+    def stop_cause(self):
+        code = self._core.stop_cause
+        if code < 0:
+            return None
+        return self._external_cause if code == self._note_code else self._names[code]
+
+    @property
+    def _last_t(self):
+        return self._core.last_t
+
+    @property
+    def _good_t(self):
+        return self._core.good_t
+
+    @property
+    def _has_last(self) -> bool:
+        return self._core.has_last
+
+    # -- Supervisor's interface -----------------------------------------------------------------
+    def reset(self, q: np.ndarray | None, t: float | None = None) -> None:
+        """Clear every latch (the explicit reset of a protective stop)."""
+        tt = None if t is None else float(t)
+        if q is None:
+            self._core.reset(None, tt)
+        else:
+            last_q = np.empty(self._n)
+            last_q[:] = q  # what the Python supervisor's assignment accepts
+            self._core.reset(last_q, tt)
 
     def check_measurement(self, m) -> Outcome:
-        t = m.t
-        if type(t) is float:
-            last_t, good_t = self._last_t, self._good_t
-            try:
-                ok = self._fast(t, m.q, m.qd, m.tau, self._has_last, _NAN if last_t is None else float(last_t),
-                                _NAN if good_t is None else float(good_t))
-            except TypeError:  # not float vectors: the Python check says what is wrong
-                ok = False
-            if ok:  # what the Python check does for a good sample (last_q and near set natively)
-                self.sample_ok = True
-                self.bad_samples = 0
-                self._last_t = t
-                self._good_t = t
-                self._has_last = True
-                return Outcome.PROTECTIVE_STOP if self.stopped else Outcome.CONTINUE
-        return super().check_measurement(m)
+        """The outcome for this sample; ``sample_ok`` says whether the sample may be used."""
+        try:
+            return _OUTCOMES[self._check(m.t, m.q, m.qd, m.tau)]
+        except TypeError:  # not a float and three float64 vectors: type-checked here
+            return self._check_other(m.t, m.q, m.qd, m.tau)
+
+    _well_formed = Supervisor._well_formed
+
+    def _check_other(self, t, q, qd, tau) -> Outcome:
+        if not self._well_formed(t, q, qd, tau):
+            t = t if isinstance(t, (int, float)) and not isinstance(t, bool) else math.nan
+            return _OUTCOMES[self._core.malformed(float(t))]
+        return _OUTCOMES[self._check(float(t), np.ascontiguousarray(q, dtype=float),
+                                     np.ascontiguousarray(qd, dtype=float), np.ascontiguousarray(tau, dtype=float))]
+
+    def check_wrench(self, t: float, wrench: np.ndarray) -> Outcome:
+        """excessive_wrench: |force| [N] > max_force or |moment| [N m] > max_moment (6 entries)."""
+        try:
+            return _OUTCOMES[self._wrench(t, wrench)]
+        except TypeError:
+            return _OUTCOMES[self._wrench(float(t), np.ascontiguousarray(wrench, dtype=float))]
+
+    def check_cycle(self, t: float, cycle_time: float) -> Outcome:
+        """deadline_overrun: a cycle longer than the deadline [s]; overrun_limit in a row brake."""
+        return _OUTCOMES[self._cycle(t, cycle_time)]
+
+    def note(self, t: float, kind: str, **info) -> None:
+        """An event raised by the controller itself (QP fallback, flag changes...)."""
+        kind = EventKind(kind)
+        index = len(self._notes)
+        if self._core.note(t, self._note_code, index):
+            self._notes.append((kind, info))
+
+    def stop(self, t: float, cause: str, **info) -> Outcome:
+        code = self._codes.get(cause)
+        if code is not None and not info:
+            return _OUTCOMES[self._core.stop(t, code)]
+        if self._core.stopped:
+            return Outcome.PROTECTIVE_STOP
+        kind = EventKind(cause)
+        if code is None:
+            code, self._external_cause = self._note_code, cause
+        self._notes.append((kind, info))
+        return _OUTCOMES[self._core.stop(t, code, len(self._notes) - 1)]
+
+    @property
+    def events(self) -> list[Event]:
+        """The events not yet popped, in the order they were raised."""
+        self._drain()
+        return self._events
+
+    def pop_events(self) -> list[Event]:
+        self._drain()
+        events, self._events = self._events, []
+        return events
+
+    # -- events ---------------------------------------------------------------------------------
+    def _drain(self) -> None:
+        core = self._core
+        if not core.pending and not core.dropped:
+            return
+        raw, dropped, dropped_t = core.pop_events()
+        notes, self._notes = self._notes, []
+        for e in raw:
+            self._events.append(self._event_of(notes, *e))
+        if dropped:
+            self.events_dropped += dropped
+            self._events.append(Event.of(dropped_t, EventKind.EVENTS_DROPPED, dropped=dropped,
+                                         capacity=core.capacity))
+
+    def _event_of(self, notes, kind, outcome, t, joint, signals, note, consecutive, missed, step, force, moment,
+                  cycle_time, q, last_t) -> Event:
+        """The Python supervisor's event (the same keys in the same order, supervisor.py _event calls)."""
+        if note >= 0:
+            event_kind, extra = notes[note]
+            info = {"outcome": "protective_stop"} if outcome == _STOP else {}
+            info.update(extra)
+            return Event.of(t, event_kind, **info)
+        name = self._names[kind]
+        if outcome == _HOLD:
+            info = {"outcome": "hold"}
+            if name == "stale":
+                info["last_t"] = last_t
+            elif name == "non_finite":
+                info["signals"] = [signal for signal, bit in self._signal_bits if signals & bit]
+            elif name == "jump":
+                info["joint"], info["step"] = self.joint_names[joint], step
+        elif outcome == _STOP:
+            info = {"outcome": "protective_stop"}
+            if consecutive:  # bad_sample_limit held samples in a row
+                info["consecutive"] = consecutive
+            elif name == "out_of_range":
+                info["joint"] = self.joint_names[joint]
+            elif name == "excessive_wrench":
+                info["force"], info["moment"] = force, moment
+        elif name == "missed_samples":
+            info = {"missed": missed}
+        elif name == "joint_near_limit":
+            info = {"joint": self.joint_names[joint], "q": q}
+        elif name == "deadline_overrun":
+            info = {"cycle_time": cycle_time, "deadline": self.deadline, "consecutive": consecutive}
+        else:
+            info = {}
+        return Event.of(t, EventKind(name), **info)
