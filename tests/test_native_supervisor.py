@@ -45,13 +45,18 @@ def _same(a, b) -> bool:
     return a == b
 
 
-def assert_events_agree(nat, py):
+def assert_events_agree(nat, py, tol: float = 0.0):
+    """The same kinds, times and info (keys in the same order, values of the same type; floats
+    within ``tol``, relative: the controller's wrench differs by rounding between back ends)."""
     assert len(nat) == len(py), (nat, py)
     for e_nat, e_py in zip(nat, py):
         assert e_nat.kind is e_py.kind and _same(e_nat.t, e_py.t), (e_nat, e_py)
         assert list(e_nat.info) == list(e_py.info), (e_nat, e_py)  # the same keys in the same order
         for key in e_py.info:
             a, b = e_nat.info[key], e_py.info[key]
+            if tol and isinstance(b, float) and math.isfinite(b):
+                assert a == pytest.approx(b, rel=tol, abs=tol), (key, e_nat, e_py)
+                continue
             assert _same(a, b) and type(a) is type(b) or (key == "last_t" and a == b), (key, e_nat, e_py)
 
 
@@ -282,10 +287,10 @@ def test_the_native_checks_allocate_nothing():
             action = "good"
         m = stream.measurement(action, rng) or stream.sample(rng)
         nat.check_measurement(m)
-        wrench[:] = rng.normal(0.0, 30.0, 6)
+        wrench[:] = rng.normal(0.0, 30.0 if k % 11 == 0 else 5.0, 6)
         nat.check_wrench(m.t, wrench)
         nat.check_cycle(m.t, py.deadline * (2.0 if k % 7 == 0 else 0.5))
-        if nat.stopped and k % 50 == 0:
+        if nat.stopped and k % 5 == 0:
             nat.reset(stream.q, m.t)
         if k % 400 == 0:
             assert native.allocations_counted() == 0
@@ -333,7 +338,7 @@ def test_the_controller_gives_the_same_events_in_either_back_end(panda):
         (*a, qa, ea), (*b, qb, eb) = out
         assert b == a, k
         np.testing.assert_allclose(qb, qa, atol=1e-9, rtol=0)
-        assert_events_agree(eb, ea)
+        assert_events_agree(eb, ea, tol=1e-9)
     assert ctrls["native"].supervisor.events_dropped == 0
 
 
