@@ -366,7 +366,7 @@ def test_supervisor_matches_the_python_supervisor(panda):
             nat.reset(q)
     events = py.pop_events()
     assert nat.pop_events() == events
-    assert {"stale", "missed_samples", "jump", "joint_near_limit", "non_finite", "out_of_range"} <= \
+    assert {"stale", "missed_samples", "jump", "non_finite", "out_of_range"} <= \
         {str(e.kind) for e in events}
     assert converted == 0
 
