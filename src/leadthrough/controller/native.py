@@ -7,11 +7,13 @@ runs both in lockstep.
 What stays in Python is the binding boundary: a sample whose time is not a float or whose q, qd,
 tau are not float64 vectors of n entries is type-checked here as the Python supervisor does it
 (``malformed``; well-formed integer or float32 arrays are converted to float64 and checked
-natively; time stamps are converted to float [s]).
+natively; time stamps are converted to float [s]: a numpy float32 or longdouble stamp is then
+compared in float64, where the Python supervisor, under NumPy 2's promotion rules, compares it
+in its own precision).
 
 Events: the C++ checks write plain structs into a queue of fixed capacity (``event_capacity``,
 allocated once: the checks allocate nothing); they become :class:`~leadthrough.events.Event`
-objects when read (:meth:`pop_events`, :attr:`events`). A notes' info (``note``, ``stop`` with
+objects when read (:meth:`pop_events`, :attr:`events`). A note's info (``note``, ``stop`` with
 info) is kept here, the note's place in the queue in C++. A full queue keeps its oldest events
 and counts the others: the next read appends one ``events_dropped`` event (info ``dropped``,
 ``capacity``; dated by the first dropped event) and adds the count to :attr:`events_dropped`.
