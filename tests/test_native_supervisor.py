@@ -349,3 +349,21 @@ def test_outcomes_are_the_python_enum(panda):
     assert nat.check_measurement(m) is Outcome.CONTINUE and nat.sample_ok
     assert nat.check_wrench(0.004, np.array([100.0, 0, 0, 0, 0, 0])) is Outcome.PROTECTIVE_STOP
     assert nat.stop_cause == "excessive_wrench" and nat.check_cycle(0.004, 0.0) is Outcome.CONTINUE
+
+
+def test_well_formed_samples_of_other_types_are_converted(panda):
+    """Integer arrays, strided views and numpy or int time stamps: converted to float64 and
+    checked natively (controller/native.py); a float32 stamp is compared in float64."""
+    nat = NativeSupervisor(panda, DT)
+    q = np.asarray(panda.home, dtype=float)
+    nat.reset(q, 0.0)
+    m = Measurement(t=np.float32(0.004), q=np.stack([q, q], axis=1)[:, 0], qd=np.zeros(panda.n, dtype=int),
+                    tau=np.zeros(panda.n, dtype=np.float32))
+    assert nat.check_measurement(m) is Outcome.CONTINUE and nat.sample_ok
+    assert nat._last_t == float(np.float32(0.004)) and type(nat._last_t) is float
+    m.t = 1  # an int stamp
+    assert nat.check_measurement(m) is Outcome.BRAKE and nat.pop_events()[0].info == {"missed": 248}
+    m.t = True  # a bool is no time stamp
+    assert nat.check_measurement(m) is Outcome.HOLD and not nat.sample_ok
+    (event,) = nat.pop_events()
+    assert event.kind is EventKind.MALFORMED and event.t == 1.0 and dict(event.info) == {"outcome": "hold"}

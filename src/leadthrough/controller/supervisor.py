@@ -35,6 +35,10 @@ observer keeps its state; a fault lasting ``bad_sample_limit`` cycles becomes a 
 stop. *brake*: brake to rest within the acceleration limits, then
 continue. *protective stop*: brake to rest and stay at rest until :meth:`reset` (in scenarios:
 the enabling device released and pressed again once the robot is at rest).
+
+This module is the specification: ``backend = "native"`` runs the same checks in C++
+(``src/native/supervisor.cpp`` behind ``controller/native.py``, NativeSupervisor), checked in
+lockstep against it (tests/test_native_supervisor.py).
 """
 
 from __future__ import annotations
