@@ -60,6 +60,8 @@ class FaultInjector:
 
     def apply(self, k: int, t: float, meas) -> bool:
         self.compute_time = 0.0
+        if not self.faults:  # nothing to inject (and no stale fault that would need the last sample)
+            return True
         delivered = True
         stale = False
         for fault, first in self.active(k):

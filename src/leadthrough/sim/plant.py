@@ -24,6 +24,7 @@ from .mujoco_model import POINT_OBSTACLE_RADIUS, build_mujoco, obstacle_kind
 from .servo import JointServo
 
 SIMULATION_VERSION = 3  # bump when the simulated physics or servo change (keys identification caches)
+_LINEAR_FIRST = np.array([3, 4, 5, 0, 1, 2])  # mj_objectVelocity's (angular, linear) -> (linear, angular)
 SERVO_RATE_SHARE = 0.1  # the velocity loops' bandwidth may be at most this share of the plant rate
 
 
@@ -118,9 +119,9 @@ class Plant:
         self.servo = JointServo(model, config.servo_bandwidth_hz, self.dt)
         self._tau_cmd = np.zeros(n)
 
-        self._force = np.zeros(3)
-        self._torque = np.zeros(3)
         self._wrench = np.zeros(6)
+        self._force = self._wrench[:3]   # views: mj_applyFT reads them every step
+        self._torque = self._wrench[3:]
         self._pushing = False
         self._joint_torque = np.zeros(n)
         self._disturbed = False
@@ -157,6 +158,12 @@ class Plant:
         self._qvel_view = _view(d.qvel, [m.jnt_dofadr[m.joint(j).id] for j in names])
         self._applied_view = _view(d.qfrc_applied, [m.jnt_dofadr[m.joint(j).id] for j in names])
         self._ctrl_view = _view(d.ctrl, [m.actuator(f"servo_{j}").id for j in names])
+        self._qacc_view = _view(d.qacc, [m.jnt_dofadr[m.joint(j).id] for j in names])
+        # the simulator's arrays, looked up once (they are views of mjData's fixed buffer)
+        self._qfrc_applied = d.qfrc_applied
+        self._tcp_xpos = d.xpos[self.tcp_body]
+        self._tcp_xmat = d.xmat[self.tcp_body].reshape(3, 3)
+        self._twist = np.zeros(6)  # mj_objectVelocity's (angular, linear)
         self._robot_geoms = np.array([i for i in range(m.ngeom) if m.geom_contype[i] == 1])
         self._obstacle_geoms = np.array([m.geom(name).id for name in self._obstacle_names], dtype=int)
         self._obstacle_geom_set = set(int(g) for g in self._obstacle_geoms)
@@ -205,8 +212,6 @@ class Plant:
         """The operator's push [N], [N m], base-frame axes, applied at the TCP origin."""
         self._force[:] = force
         self._torque[:] = torque
-        self._wrench[:3] = force
-        self._wrench[3:] = torque
         self._sample.wrench[:] = self._wrench
         self._pushing = bool(self._wrench.any())
         self._clear_applied()
@@ -224,40 +229,45 @@ class Plant:
             self._sample.tau_ext_true[:] = 0.0
 
     # -- stepping -------------------------------------------------------------------------------
-    def step(self) -> PlantSample:
+    def step(self, measure: bool = True) -> PlantSample:
         """Advance one physics step; returns the sample (reused object: copy what you keep).
 
         The wrench is applied with the kinematics of the step's start (MuJoCo's mj_applyFT on
-        the last computed positions), i.e. at most one plant period stale."""
+        the last computed positions), i.e. at most one plant period stale. ``measure=False``:
+        the measured signals (``q``, ``qd``, ``tau`` of a noisy plant) are not updated this
+        step, though its noise is drawn as always (for steps nobody reads, e.g. the plant
+        steps of a control cycle before the last one); the truth and ``t`` always are."""
         m, d = self.mj_model, self.mj_data
         tau = self.servo.torque(d.time, self._qpos_view, self._qvel_view, self._tau_cmd)
         self._ctrl_view[:] = tau
         if self._pushing or self._disturbed:
-            d.qfrc_applied[:] = 0.0
+            applied = self._qfrc_applied
+            applied[:] = 0.0
             if self._pushing:
-                mujoco.mj_applyFT(m, d, self._force, self._torque, d.xpos[self.tcp_body], self.tcp_body,
-                                  d.qfrc_applied)
+                mujoco.mj_applyFT(m, d, self._force, self._torque, self._tcp_xpos, self.tcp_body, applied)
             self._applied_view += self._joint_torque
             self._sample.tau_ext_true[:] = self._applied_view
         mujoco.mj_step(m, d)
-        self._fill_sample()
+        self._fill_sample(measure)
         return self._sample
 
-    def _fill_sample(self) -> None:
+    def _fill_sample(self, measure: bool = True) -> None:
         # Noise-free signals are views of MuJoCo's state (no copies on the hot path).
         s = self._sample
-        s.t = self.mj_data.time
+        d = self.mj_data
+        s.t = d.time
         if self._noisy:
             k = self._noise_index
             if k >= self._noise.shape[0]:
                 self._refill_noise()
                 k = 0
-            noise = self._noise[k]
             self._noise_index = k + 1
-            np.add(self._qpos_view, noise[0], out=s.q)
-            np.add(self._qvel_view, noise[1], out=s.qd)
-            np.add(self._tau_cmd, noise[2], out=s.tau)
-        s.contacts = self._count_contacts() if self._has_obstacles and self.mj_data.ncon else 0
+            if measure:
+                noise = self._noise[k]
+                np.add(self._qpos_view, noise[0], out=s.q)
+                np.add(self._qvel_view, noise[1], out=s.qd)
+                np.add(self._tau_cmd, noise[2], out=s.tau)
+        s.contacts = self._count_contacts() if self._has_obstacles and d.ncon else 0
 
     def _refill_noise(self) -> None:
         """Noise is drawn in blocks: one generator call per 1024 steps, not three per step."""
@@ -305,11 +315,22 @@ class Plant:
 
     def tcp_twist(self) -> np.ndarray:
         """True TCP twist: linear [m/s] at the TCP origin, then angular [rad/s], base axes."""
+        return self.tcp_twist_into(np.zeros(6))
+
+    def tcp_twist_into(self, out: np.ndarray) -> np.ndarray:
+        """:meth:`tcp_twist` written into ``out`` (6,), returned."""
         self._sync_kinematics()
-        out = np.zeros(6)
+        twist = self._twist
         mujoco.mj_objectVelocity(self.mj_model, self.mj_data, mujoco.mjtObj.mjOBJ_BODY,
-                                 self.tcp_body, out, 0)
-        return np.concatenate([out[3:], out[:3]])
+                                 self.tcp_body, twist, 0)
+        np.take(twist, _LINEAR_FIRST, out=out)
+        return out
+
+    def tcp_pose_into(self, position: np.ndarray, rotation: np.ndarray) -> None:
+        """:meth:`tcp_pose` written into ``position`` (3,) [m] and ``rotation`` (3, 3)."""
+        self._sync_kinematics()
+        position[:] = self._tcp_xpos
+        rotation[:] = self._tcp_xmat
 
     def obstacle_distances(self, distmax: float = 1.0) -> np.ndarray:
         """Smallest distance [m] from any robot geom to each obstacle (capped at distmax)."""

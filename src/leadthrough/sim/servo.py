@@ -21,19 +21,28 @@ references, eqs. (28), (29): ``q_ref + qd_ref tau + qdd_ref tau^2 / 2``.
 from __future__ import annotations
 
 import numpy as np
+import pinocchio as pin
 
 from ..robot.model import RobotModel
 
 POSITION_LOOP_SHARE = 0.25  # k_p = share * w
 INTEGRAL_SHARE = 0.125      # K_i / J = share * w^2
+_clip = np._core.umath.clip  # np.clip's ufunc, without its Python wrapper
 
 
 class JointServo:
     """Args: model (the controller's nominal model: the feed-forward and the axis inertias are
     what a robot vendor's drive knows), bandwidth_hz [Hz] of the velocity loops, dt [s] the
-    servo's period."""
+    servo's period.
 
-    def __init__(self, model: RobotModel, bandwidth_hz: float, dt: float):
+    ``steps_ahead``: how many servo periods follow each :meth:`set_reference` (the plant steps
+    of a control cycle). The interpolated references of those periods, at the times
+    ``t, t + dt, ...`` that the simulator will reach, are computed once per reference (one
+    vectorised pass, the same arithmetic element by element), so a period's :meth:`torque`
+    only closes the loops; a period at any other time computes its reference itself.
+    """
+
+    def __init__(self, model: RobotModel, bandwidth_hz: float, dt: float, steps_ahead: int = 1):
         n = model.n
         self.model = model
         self.dt = dt
@@ -53,9 +62,35 @@ class JointServo:
         self.integral = np.zeros(n)  # [rad/s^2] k_i int(v_cmd - qd) dt
         self.t_ref = 0.0
         self._vcmd = np.zeros(n)
-        self._acc = np.zeros(n)
-        self._tmp = np.zeros(n)
-        self._step = np.zeros(n)
+        self._gains = np.array([[self.kv], [self.ki * self.dt]])  # velocity error -> (a, integral step)
+        self._scaled = np.zeros((2, n))
+        self._acc, self._step = self._scaled[0], self._scaled[1]
+        self._clipped = np.zeros(n)
+        self._saturated = np.zeros(n, dtype=bool)
+        self._pos = np.zeros(n)
+        self._vel = np.zeros(n)
+        self._ff = np.zeros(n)
+        self._pin_data = model.new_data()  # the servo's own Pinocchio workspace
+        self.steps_ahead = steps_ahead
+
+    @property
+    def steps_ahead(self) -> int:
+        return self._steps_ahead
+
+    @steps_ahead.setter
+    def steps_ahead(self, steps: int) -> None:
+        steps = int(steps)
+        if steps < 1:
+            raise ValueError(f"JointServo.steps_ahead = {steps}: must be >= 1")
+        self._steps_ahead = steps
+        n = self.q_ref.size
+        self._pos_table = np.zeros((steps, n))
+        self._vel_table = np.zeros((steps, n))
+        self._lag_column = np.zeros((steps, 1))
+        self._half_lag_column = np.zeros((steps, 1))
+        self._rows = [(self._pos_table[i], self._vel_table[i]) for i in range(steps)]
+        self._lags = []
+        self._next = 0
 
     def reset(self) -> None:
         self.integral[:] = 0.0
@@ -67,41 +102,84 @@ class JointServo:
         self.q_ref[:] = q_ref
         self.qd_ref[:] = qd_ref
         self.t_ref = t
-        self.tau_ff[:] = self.model.gravity(self.q_ref)
-        self.B_ref[:] = self.model.mass_matrix(self.q_ref)
+        model = self.model
+        # G(q_ref) and B(q_ref) (the binding returns the full symmetric B), as model.gravity
+        # and model.mass_matrix compute them, in the servo's own workspace, without copies
+        config = model.configuration(self.q_ref)
+        np.copyto(self.tau_ff, pin.computeGeneralizedGravity(model.pin_model, self._pin_data, config))
+        np.copyto(self.B_ref, pin.crba(model.pin_model, self._pin_data, config))
         if qdd_ref is None:
             self.qdd_ref[:] = 0.0
         else:
             self.qdd_ref[:] = qdd_ref
-            self.tau_ff += self.B_ref @ self.qdd_ref
+            np.matmul(self.B_ref, self.qdd_ref, out=self._ff)
+            self.tau_ff += self._ff
+        self._prepare(t)
+
+    def _prepare(self, t: float) -> None:
+        """The interpolated references at the next ``steps_ahead`` servo times t, t + dt, ...
+        (the simulator's clock adds dt each step), as :meth:`_reference` computes them."""
+        lags = []
+        ts = t
+        for _ in range(self._steps_ahead):
+            lags.append(ts - t)
+            ts = ts + self.dt
+        self._lags = lags
+        self._next = 0
+        lag, half = self._lag_column, self._half_lag_column
+        lag[:, 0] = lags
+        np.multiply(lag, 0.5, out=half)
+        pos, vel = self._pos_table, self._vel_table
+        np.multiply(self.qdd_ref, half, out=pos)
+        pos += self.qd_ref
+        pos *= lag
+        pos += self.q_ref
+        np.multiply(self.qdd_ref, lag, out=vel)
+        vel += self.qd_ref
+
+    def _reference(self, lag: float) -> tuple[np.ndarray, np.ndarray]:
+        """The quadratic hold at ``lag`` [s] after the reference: (q [rad], qd [rad/s])."""
+        pos, vel = self._pos, self._vel
+        np.multiply(self.qdd_ref, 0.5 * lag, out=pos)
+        pos += self.qd_ref
+        pos *= lag
+        pos += self.q_ref
+        np.multiply(self.qdd_ref, lag, out=vel)
+        vel += self.qd_ref
+        return pos, vel
 
     def torque(self, t: float, q: np.ndarray, qd: np.ndarray, out: np.ndarray) -> np.ndarray:
         """The motor torques [N m] at time t [s] for the joint state (q, qd), into ``out``;
         advances the integrators by one servo period."""
-        vcmd, tmp = self._vcmd, self._tmp
+        vcmd = self._vcmd
         lag = t - self.t_ref
+        i = self._next
+        if i < len(self._lags) and lag == self._lags[i]:
+            pos, vel = self._rows[i]
+            self._next = i + 1
+        else:
+            pos, vel = self._reference(lag)
         # position loop on the interpolated reference, velocity command within the limit
-        np.multiply(self.qdd_ref, 0.5 * lag, out=tmp)
-        tmp += self.qd_ref
-        tmp *= lag
-        np.add(self.q_ref, tmp, out=vcmd)
-        vcmd -= q
+        np.subtract(pos, q, out=vcmd)
         vcmd *= self.kp
-        np.multiply(self.qdd_ref, lag, out=tmp)
-        tmp += self.qd_ref
-        vcmd += tmp
-        np.clip(vcmd, self._qd_lo, self._qd_hi, out=vcmd)
+        vcmd += vel
+        _clip(vcmd, self._qd_lo, self._qd_hi, out=vcmd)
         vcmd -= qd  # the velocity error
-        acc = self._acc
-        np.multiply(vcmd, self.kv, out=acc)
+        np.multiply(vcmd, self._gains, out=self._scaled)  # kv (v_cmd - qd) and ki dt (v_cmd - qd)
+        acc, step = self._acc, self._step
         acc += self.integral
         np.dot(self.B_ref, acc, out=out)
         out += self.tau_ff
-        np.multiply(vcmd, self.ki * self.dt, out=self._step)
+        clipped = self._clipped
+        _clip(out, self._tau_lo, self._tau_hi, out=clipped)
+        np.not_equal(clipped, out, out=self._saturated)
+        if not self._saturated.any():  # within the effort limits (NaN counts as saturated)
+            self.integral += step
+            return out
         # conditional integration: no winding further into a saturated torque
-        saturated = ((out > self._tau_hi) & (self._step > 0.0)) | ((out < self._tau_lo) & (self._step < 0.0))
-        self._step[saturated] = 0.0
-        self.integral += self._step
+        saturated = ((out > self._tau_hi) & (step > 0.0)) | ((out < self._tau_lo) & (step < 0.0))
+        step[saturated] = 0.0
+        self.integral += step
         np.minimum(out, self._tau_hi, out=out)
         np.maximum(out, self._tau_lo, out=out)
         return out

@@ -36,6 +36,7 @@ from .plant import Plant, PlantConfig
 
 UNSTABLE_SPEED_FACTOR = 20.0  # |qd| above this many times qd_max: the simulation blew up
 UNSTABLE_ACCELERATION_FACTOR = 1e4  # |qdd| above this many times qdd_max: likewise
+_FINITE_SUM_BOUND = 1e300  # [rad] |q| below this for every joint: the sum of q is finite
 _WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
              mujoco.mjtWarning.mjWARN_BADQACC)
 
@@ -62,6 +63,7 @@ class SimRobot(RobotInterface):
         self.substeps = substeps
         self.joint_names = tuple(model.joint_names)
         self.plant = Plant(model, plant, obstacles)
+        self.plant.servo.steps_ahead = substeps  # the references of a period's plant steps, once
         self.hand = hand if hand is not None else ScriptedOperator(())
         self.faults = FaultInjector(tuple(faults), n, self.period)
         self.distances = DistanceSchedule(self.plant, self.period)
@@ -81,6 +83,15 @@ class SimRobot(RobotInterface):
         self._warned = [0] * len(_WARNINGS)
         mj = self.plant.mj_model
         self._dofs = np.array([mj.jnt_dofadr[mj.joint(j).id] for j in self.joint_names], dtype=int)
+        # the stability check's quick pass (see _check_stability): |q|, |qd|, |qdd| against bounds
+        # under which none of its tests can fail
+        self._warning_counts = self.plant.mj_data.warning.number  # a live view
+        self._warning_index = [int(w) for w in _WARNINGS]
+        self._state = np.zeros(3 * n)
+        self._state_parts = (self.plant._qpos_view, self.plant._qvel_view, self.plant._qacc_view)
+        self._state_bound = np.concatenate([np.full(n, _FINITE_SUM_BOUND), self._speed_limit,
+                                            self._acceleration_limit])
+        self._state_ok = np.zeros(3 * n, dtype=bool)
 
     def obstacle_clearances(self, q: np.ndarray) -> list[tuple[int, float, str, bool]]:
         """At the pose ``q`` [rad], per obstacle: (index, smallest distance [m] to the plant's
@@ -116,6 +127,7 @@ class SimRobot(RobotInterface):
         self.fault = None
         self._events.clear()
         self._warned = [self.plant.mj_data.warning[w].number for w in _WARNINGS]
+        self._warned_counts = [int(c) for c in self._warned]
         self._k = 0
         self._q_hold[:] = self.q0
         first = Measurement.zeros(self.n)
@@ -126,16 +138,14 @@ class SimRobot(RobotInterface):
     def read(self) -> Measurement | None:
         plant, hand, truth, meas = self.plant, self.hand, self.truth, self.measurement
         t = plant.time
-        position, rotation = plant.tcp_pose()
-        self._tcp[:] = position
+        plant.tcp_pose_into(truth.tcp_position, truth.tcp_rotation)
+        self._tcp[:] = truth.tcp_position
         wrench = hand.at(t, self._tcp)
         sample = plant._sample
         truth.t = t
         truth.q[:] = sample.q_true
         truth.qd[:] = sample.qd_true
-        truth.tcp_position[:] = position
-        truth.tcp_rotation[:] = rotation
-        truth.tcp_twist[:] = plant.tcp_twist()
+        plant.tcp_twist_into(truth.tcp_twist)
         truth.wrench[:] = wrench
         truth.min_distance = self.distances.measure(t, sample.qd_true)
         truth.segment = hand.segment
@@ -169,12 +179,14 @@ class SimRobot(RobotInterface):
             self._q_hold[:] = command.q_ref
         contacts = 0
         t_start = plant.time
+        last = self.substeps - 1
         for sub in range(self.substeps):
             # the push is evaluated at every plant step while it ramps; between ramps it is constant
             if sub == 0 or hand.ramping:
                 wrench = hand.at(plant.time, self._tcp)
                 plant.set_wrench(wrench[:3], wrench[3:])
-            contacts += plant.step().contacts > 0
+            # the measured signals are read after the period's last step only
+            contacts += plant.step(sub == last).contacts > 0
         self.truth.contacts = contacts
         if self.fault is None:
             self._check_stability(t_start)
@@ -182,6 +194,16 @@ class SimRobot(RobotInterface):
     def _check_stability(self, t_start: float) -> None:
         """Set ``fault`` if the last period's simulation went wrong (module docstring)."""
         plant = self.plant
+        # quick pass: no new warning, and every |q| (so their sum is finite), |qd|, |qdd| within
+        # the bounds, and the clock right: none of the tests below can fail
+        counts = self._warning_counts
+        if [int(counts[w]) for w in self._warning_index] == self._warned_counts:
+            state = self._state
+            np.concatenate(self._state_parts, out=state)
+            np.abs(state, out=state)
+            np.less_equal(state, self._state_bound, out=self._state_ok)
+            if self._state_ok.all() and abs(plant.time - (t_start + self.substeps * plant.dt)) <= 0.5 * plant.dt:
+                return
         d = plant.mj_data
         reason = None
         for i, w in enumerate(_WARNINGS):
