@@ -54,6 +54,10 @@ class ScriptedOperator:
         self.segment = -1
         self.ramping = False  # the last wrench was inside a ramp (it changes within a cycle)
         self._next = 0
+        self._force, self._torque = self.wrench[:3], self.wrench[3:]
+        # per push segment, (force, torque) as one vector: the envelope scales it in one call
+        self._push = [np.concatenate([np.asarray(s.force, dtype=float), np.asarray(s.torque, dtype=float)])
+                      if s.kind == "push" else None for s in segments]
 
     def reset(self) -> None:
         self.wrench[:] = 0.0
@@ -70,7 +74,6 @@ class ScriptedOperator:
             self._next += 1
         # a segment that starts or ends within the next 10 ms: evaluate every plant step
         upcoming = self._next < len(segments) and segments[self._next].start - t < 0.01
-        self.wrench[:] = 0.0
         self.enable = True
         self.segment = -1
         self.ramping = upcoming
@@ -78,13 +81,14 @@ class ScriptedOperator:
             seg = segments[self._next]
             self.segment = self._next
             self.orientation = seg.orientation
-            if seg.kind == "release":
-                self.enable = False
-            elif seg.kind == "push":
+            if seg.kind == "push":
                 w = envelope(t, seg.start, seg.end, seg.ramp)
                 self.ramping = w < 1.0 or t + 0.01 >= seg.end - seg.ramp
-                self.wrench[:3] = w * seg.force
-                self.wrench[3:] = w * seg.torque
+                np.multiply(self._push[self._next], w, out=self.wrench)  # w * force, w * torque
+                return self.wrench
+            self.wrench[:] = 0.0
+            if seg.kind == "release":
+                self.enable = False
             else:
                 tcp = tcp_position() if callable(tcp_position) else tcp_position
                 pull = seg.stiffness * (seg.goal - tcp)
@@ -94,6 +98,8 @@ class ScriptedOperator:
                 w = envelope(t, seg.start, seg.end, seg.ramp)
                 self.ramping = w < 1.0 or t + 0.01 >= seg.end - seg.ramp
                 self.wrench[:3] = w * pull
+        else:
+            self.wrench[:] = 0.0
         return self.wrench
 
 

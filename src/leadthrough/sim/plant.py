@@ -113,6 +113,10 @@ class Plant:
         self.obstacles = tuple(obstacles)
         self._rng = np.random.default_rng(config.seed)
         self.mj_model, self.mj_data, self._obstacle_names = build_mujoco(model, self.dt, self.obstacles)
+        if not self.obstacles:
+            # robot geoms collide with obstacles only (build_mujoco): with none, no pair can touch,
+            # and MuJoCo's collision pass, which would find nothing, is skipped
+            self.mj_model.opt.disableflags |= mujoco.mjtDisableBit.mjDSBL_CONTACT
         self._set_truth()
         self._index_model()
 
@@ -213,7 +217,7 @@ class Plant:
         self._force[:] = force
         self._torque[:] = torque
         self._sample.wrench[:] = self._wrench
-        self._pushing = bool(self._wrench.any())
+        self._pushing = np.count_nonzero(self._wrench) > 0
         self._clear_applied()
 
     def set_joint_torque(self, tau: np.ndarray) -> None:

@@ -28,6 +28,7 @@ from ..robot.model import RobotModel
 POSITION_LOOP_SHARE = 0.25  # k_p = share * w
 INTEGRAL_SHARE = 0.125      # K_i / J = share * w^2
 _clip = np._core.umath.clip  # np.clip's ufunc, without its Python wrapper
+_count_nonzero = np.count_nonzero  # faster than ndarray.any() on a few elements
 
 
 class JointServo:
@@ -84,12 +85,14 @@ class JointServo:
             raise ValueError(f"JointServo.steps_ahead = {steps}: must be >= 1")
         self._steps_ahead = steps
         n = self.q_ref.size
-        self._pos_table = np.zeros((steps, n))
-        self._vel_table = np.zeros((steps, n))
-        self._lag_column = np.zeros((steps, 1))
-        self._half_lag_column = np.zeros((steps, 1))
-        self._rows = [(self._pos_table[i], self._vel_table[i]) for i in range(steps)]
-        self._lags = []
+        # rows [0, steps): qd_ref + qdd_ref lag / 2, then (times lag, plus q_ref) the position;
+        # rows [steps, 2 steps): qd_ref + qdd_ref lag, the velocity
+        self._table = np.zeros((2 * steps, n))
+        self._coefficients = np.zeros((2 * steps, 1))  # lag / 2, then lag [s]
+        self._positions = self._table[:steps]
+        self._lag_column = self._coefficients[steps:]
+        self._rows = [(self._table[i], self._table[steps + i]) for i in range(steps)]
+        self._lags: list[float] = []
         self._next = 0
 
     def reset(self) -> None:
@@ -118,7 +121,8 @@ class JointServo:
 
     def _prepare(self, t: float) -> None:
         """The interpolated references at the next ``steps_ahead`` servo times t, t + dt, ...
-        (the simulator's clock adds dt each step), as :meth:`_reference` computes them."""
+        (the simulator's clock adds dt each step), element by element as :meth:`_reference`
+        computes them (a period at another time is not looked up here)."""
         lags = []
         ts = t
         for _ in range(self._steps_ahead):
@@ -126,16 +130,12 @@ class JointServo:
             ts = ts + self.dt
         self._lags = lags
         self._next = 0
-        lag, half = self._lag_column, self._half_lag_column
-        lag[:, 0] = lags
-        np.multiply(lag, 0.5, out=half)
-        pos, vel = self._pos_table, self._vel_table
-        np.multiply(self.qdd_ref, half, out=pos)
-        pos += self.qd_ref
-        pos *= lag
-        pos += self.q_ref
-        np.multiply(self.qdd_ref, lag, out=vel)
-        vel += self.qd_ref
+        self._coefficients[:, 0] = [0.5 * lag for lag in lags] + lags
+        table, positions = self._table, self._positions
+        np.multiply(self.qdd_ref, self._coefficients, out=table)
+        table += self.qd_ref
+        positions *= self._lag_column
+        positions += self.q_ref
 
     def _reference(self, lag: float) -> tuple[np.ndarray, np.ndarray]:
         """The quadratic hold at ``lag`` [s] after the reference: (q [rad], qd [rad/s])."""
@@ -173,7 +173,7 @@ class JointServo:
         clipped = self._clipped
         _clip(out, self._tau_lo, self._tau_hi, out=clipped)
         np.not_equal(clipped, out, out=self._saturated)
-        if not self._saturated.any():  # within the effort limits (NaN counts as saturated)
+        if not _count_nonzero(self._saturated):  # within the effort limits (NaN counts as saturated)
             self.integral += step
             return out
         # conditional integration: no winding further into a saturated torque
