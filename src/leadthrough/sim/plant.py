@@ -132,6 +132,7 @@ class Plant:
         self._noisy = config.encoder_noise > 0 or config.velocity_noise > 0 or config.torque_noise > 0
         self._noise = np.zeros((0, 3, n))
         self._noise_index = 0
+        self._skip_measurement = False
         self._fromto = np.zeros(6)
         # noise-free signals are read-only views of the simulator's state (no copies per step;
         # a caller cannot move the robot by writing into a sample)
@@ -199,6 +200,7 @@ class Plant:
             self._qvel_view[:] = qd0
         mujoco.mj_forward(m, d)
         self._synced_time = d.time
+        self._skip_measurement = False
         self.servo.reset()
         self.set_reference(q0, np.zeros(self.n) if qd0 is None else qd0)
         self.set_joint_torque(np.zeros(self.n))
@@ -233,14 +235,14 @@ class Plant:
             self._sample.tau_ext_true[:] = 0.0
 
     # -- stepping -------------------------------------------------------------------------------
-    def step(self, measure: bool = True) -> PlantSample:
+    def step(self) -> PlantSample:
         """Advance one physics step; returns the sample (reused object: copy what you keep).
 
         The wrench is applied with the kinematics of the step's start (MuJoCo's mj_applyFT on
-        the last computed positions), i.e. at most one plant period stale. ``measure=False``:
-        the measured signals (``q``, ``qd``, ``tau`` of a noisy plant) are not updated this
-        step, though its noise is drawn as always (for steps nobody reads, e.g. the plant
-        steps of a control cycle before the last one); the truth and ``t`` always are."""
+        the last computed positions), i.e. at most one plant period stale. After
+        :meth:`skip_measurement`, this step leaves the measured signals (``q``, ``qd``, ``tau``
+        of a noisy plant) as they were, though it draws their noise as always; the truth and
+        ``t`` are always updated."""
         m, d = self.mj_model, self.mj_data
         tau = self.servo.torque(d.time, self._qpos_view, self._qvel_view, self._tau_cmd)
         self._ctrl_view[:] = tau
@@ -252,8 +254,15 @@ class Plant:
             self._applied_view += self._joint_torque
             self._sample.tau_ext_true[:] = self._applied_view
         mujoco.mj_step(m, d)
+        measure = not self._skip_measurement
+        self._skip_measurement = False
         self._fill_sample(measure)
         return self._sample
+
+    def skip_measurement(self) -> None:
+        """The next :meth:`step` need not update the measured signals: nobody reads them
+        before the step after it (e.g. the plant steps of a control period but its last)."""
+        self._skip_measurement = True
 
     def _fill_sample(self, measure: bool = True) -> None:
         # Noise-free signals are views of MuJoCo's state (no copies on the hot path).

@@ -185,8 +185,9 @@ class SimRobot(RobotInterface):
             if sub == 0 or hand.ramping:
                 wrench = hand.at(plant.time, self._tcp)
                 plant.set_wrench(wrench[:3], wrench[3:])
-            # the measured signals are read after the period's last step only
-            contacts += plant.step(sub == last).contacts > 0
+            if sub != last:  # the measured signals are read after the period's last step only
+                plant.skip_measurement()
+            contacts += plant.step().contacts > 0
         self.truth.contacts = contacts
         if self.fault is None:
             self._check_stability(t_start)
