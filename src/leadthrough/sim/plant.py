@@ -141,7 +141,7 @@ class Plant:
         self._sample = PlantSample(
             q=np.zeros(n) if noisy else ro(self._qpos_view), qd=np.zeros(n) if noisy else ro(self._qvel_view),
             tau=np.zeros(n) if noisy else ro(self._tau_cmd), q_true=ro(self._qpos_view),
-            qd_true=ro(self._qvel_view), tau_ext_true=np.zeros(n))
+            qd_true=ro(self._qvel_view), tau_ext_true=np.zeros(n), wrench=ro(self._wrench))
         self.reset(model.home)
 
     def _set_truth(self) -> None:
@@ -218,7 +218,6 @@ class Plant:
         """The operator's push [N], [N m], base-frame axes, applied at the TCP origin."""
         self._force[:] = force
         self._torque[:] = torque
-        self._sample.wrench[:] = self._wrench
         self._pushing = np.count_nonzero(self._wrench) > 0
         self._clear_applied()
 
@@ -251,7 +250,8 @@ class Plant:
             applied[:] = 0.0
             if self._pushing:
                 mujoco.mj_applyFT(m, d, self._force, self._torque, self._tcp_xpos, self.tcp_body, applied)
-            self._applied_view += self._joint_torque
+            if self._disturbed:  # (adding the zero torques would change no value: mj_applyFT adds
+                self._applied_view += self._joint_torque  # into the zeroed array, so holds no -0.0)
             self._sample.tau_ext_true[:] = self._applied_view
         mujoco.mj_step(m, d)
         measure = not self._skip_measurement

@@ -28,7 +28,6 @@ from ..robot.model import RobotModel
 POSITION_LOOP_SHARE = 0.25  # k_p = share * w
 INTEGRAL_SHARE = 0.125      # K_i / J = share * w^2
 _clip = np._core.umath.clip  # np.clip's ufunc, without its Python wrapper
-_count_nonzero = np.count_nonzero  # faster than ndarray.any() on a few elements
 
 
 class JointServo:
@@ -67,7 +66,6 @@ class JointServo:
         self._scaled = np.zeros((2, n))
         self._acc, self._step = self._scaled[0], self._scaled[1]
         self._clipped = np.zeros(n)
-        self._saturated = np.zeros(n, dtype=bool)
         self._pos = np.zeros(n)
         self._vel = np.zeros(n)
         self._ff = np.zeros(n)
@@ -106,11 +104,11 @@ class JointServo:
         self.qd_ref[:] = qd_ref
         self.t_ref = t
         model = self.model
-        # G(q_ref) and B(q_ref) (the binding returns the full symmetric B), as model.gravity
-        # and model.mass_matrix compute them, in the servo's own workspace, without copies
+        # G(q_ref) and B(q_ref) as model.gravity and model.mass_matrix compute them, in the
+        # servo's own workspace; the binding returns new arrays (B full symmetric): kept as they are
         config = model.configuration(self.q_ref)
-        np.copyto(self.tau_ff, pin.computeGeneralizedGravity(model.pin_model, self._pin_data, config))
-        np.copyto(self.B_ref, pin.crba(model.pin_model, self._pin_data, config))
+        self.tau_ff = pin.computeGeneralizedGravity(model.pin_model, self._pin_data, config)
+        self.B_ref = pin.crba(model.pin_model, self._pin_data, config)
         if qdd_ref is None:
             self.qdd_ref[:] = 0.0
         else:
@@ -172,8 +170,7 @@ class JointServo:
         out += self.tau_ff
         clipped = self._clipped
         _clip(out, self._tau_lo, self._tau_hi, out=clipped)
-        np.not_equal(clipped, out, out=self._saturated)
-        if not _count_nonzero(self._saturated):  # within the effort limits (NaN counts as saturated)
+        if clipped.tobytes() == out.tobytes():  # within the effort limits (or NaN): nothing is clipped
             self.integral += step
             return out
         # conditional integration: no winding further into a saturated torque

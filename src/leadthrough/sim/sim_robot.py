@@ -86,7 +86,7 @@ class SimRobot(RobotInterface):
         # the stability check's quick pass (see _check_stability): |q|, |qd|, |qdd| against bounds
         # under which none of its tests can fail
         self._warning_counts = self.plant.mj_data.warning.number  # a live view
-        self._warning_index = [int(w) for w in _WARNINGS]
+        self._counts_at_start = b""  # (before start(): never the quick pass)
         self._state = np.zeros(3 * n)
         self._state_parts = (self.plant._qpos_view, self.plant._qvel_view, self.plant._qacc_view)
         self._state_bound = np.concatenate([np.full(n, _FINITE_SUM_BOUND), self._speed_limit,
@@ -127,7 +127,7 @@ class SimRobot(RobotInterface):
         self.fault = None
         self._events.clear()
         self._warned = [self.plant.mj_data.warning[w].number for w in _WARNINGS]
-        self._warned_counts = [int(c) for c in self._warned]
+        self._counts_at_start = self._warning_counts.tobytes()
         self._k = 0
         self._q_hold[:] = self.q0
         first = Measurement.zeros(self.n)
@@ -197,13 +197,13 @@ class SimRobot(RobotInterface):
         plant = self.plant
         # quick pass: no new warning, and every |q| (so their sum is finite), |qd|, |qdd| within
         # the bounds, and the clock right: none of the tests below can fail
-        counts = self._warning_counts
-        if [int(counts[w]) for w in self._warning_index] == self._warned_counts:
+        if self._warning_counts.tobytes() == self._counts_at_start:  # no warning of any kind since start()
             state = self._state
             np.concatenate(self._state_parts, out=state)
             np.abs(state, out=state)
             np.less_equal(state, self._state_bound, out=self._state_ok)
-            if self._state_ok.all() and abs(plant.time - (t_start + self.substeps * plant.dt)) <= 0.5 * plant.dt:
+            if (np.count_nonzero(self._state_ok) == state.size
+                    and abs(plant.time - (t_start + self.substeps * plant.dt)) <= 0.5 * plant.dt):
                 return
         d = plant.mj_data
         reason = None
