@@ -128,51 +128,100 @@ def _quaternions(rotations: np.ndarray) -> np.ndarray:
 
 class RunLogger(LoopObserver):
     """Fills ``log`` (a :class:`RunLog`) every cycle of the loop. ``model``: the controller's
-    robot model, for the TCP of a robot without truth."""
+    robot model, for the TCP of a robot without truth.
+
+    A cycle with a sample and a truth (every cycle of a simulated robot that delivered one)
+    has its vector columns copied into one row of a staging table in one call; the rows are
+    copied into the log's arrays at :meth:`flush`, which the loop's ``on_stop`` calls (so the
+    log is complete when the loop returns; while it runs, its vector columns of staged rows
+    are not yet written). The values are the same either way."""
+
+    STAGED = ("q", "qd", "tau", "q_ref", "qd_ref", "wrench_estimate", "q_true", "qd_true", "wrench_applied",
+              "tcp_position", "tcp_rotation", "tcp_twist", "block_time")
 
     def __init__(self, log: RunLog, model):
         self.log = log
         self.model = model
+        widths = [int(np.prod(getattr(log, name).shape[1:], dtype=int)) for name in self.STAGED]
+        edges = np.concatenate([[0], np.cumsum(widths)]).astype(int)
+        self._columns = [(name, int(a), int(b)) for name, a, b in zip(self.STAGED, edges[:-1], edges[1:])]
+        self._table = np.zeros((log.capacity, int(edges[-1])))
+        self._staged = np.zeros(log.capacity, dtype=bool)
 
     def on_cycle(self, loop, record) -> None:
         log = self.log
         k = record.k
         if k >= log.capacity:
-            log.grow()
+            self._grow()
         m, cmd, truth = record.measurement, record.command, record.truth
         log.t[k] = record.t
-        if m is not None:
-            log.q[k] = m.q
-            log.qd[k] = m.qd
-            log.tau[k] = m.tau
+        if m is not None and truth is not None:
+            np.concatenate((m.q, m.qd, m.tau, cmd.q_ref, cmd.qd_ref, cmd.wrench, truth.q, truth.qd, truth.wrench,
+                            truth.tcp_position, truth.tcp_rotation.reshape(-1), truth.tcp_twist, cmd.timing),
+                           out=self._table[k])
+            self._staged[k] = True
+            log.model_distance[k] = cmd.min_distance
+            self._truth_scalars(k, truth)
         else:
-            log.q[k] = log.qd[k] = log.tau[k] = np.nan
-        log.q_ref[k] = cmd.q_ref
-        log.qd_ref[k] = cmd.qd_ref
-        log.wrench_estimate[k] = cmd.wrench
-        log.model_distance[k] = cmd.min_distance
-        if truth is not None:
-            log.q_true[k] = truth.q
-            log.qd_true[k] = truth.qd
-            log.wrench_applied[k] = truth.wrench
-            log.tcp_position[k] = truth.tcp_position
-            log.tcp_rotation[k] = truth.tcp_rotation
-            log.tcp_twist[k] = truth.tcp_twist
-            log.min_distance[k] = truth.min_distance
-            log.contacts[k] = truth.contacts
-            log.enable[k] = truth.enabled
-            log.orientation[k] = truth.orientation
-            log.segment[k] = truth.segment
-        else:
-            self._from_measurement(k, m)
+            self._staged[k] = False
+            if m is not None:
+                log.q[k] = m.q
+                log.qd[k] = m.qd
+                log.tau[k] = m.tau
+            else:
+                log.q[k] = log.qd[k] = log.tau[k] = np.nan
+            log.q_ref[k] = cmd.q_ref
+            log.qd_ref[k] = cmd.qd_ref
+            log.wrench_estimate[k] = cmd.wrench
+            log.model_distance[k] = cmd.min_distance
+            if truth is not None:
+                log.q_true[k] = truth.q
+                log.qd_true[k] = truth.qd
+                log.wrench_applied[k] = truth.wrench
+                log.tcp_position[k] = truth.tcp_position
+                log.tcp_rotation[k] = truth.tcp_rotation
+                log.tcp_twist[k] = truth.tcp_twist
+                self._truth_scalars(k, truth)
+            else:
+                if k > 0 and self._staged[k - 1]:
+                    self.flush()  # it may repeat the last row
+                self._from_measurement(k, m)
+            log.block_time[k] = cmd.timing
         log.state[k] = int(cmd.state)
         log.majority[k] = -1 if cmd.majority is None else cmd.majority
         log.axis[k] = -1 if cmd.axis is None else cmd.axis
         log.qp_status[k] = int(cmd.motion_status)
         log.safety[k] = int(cmd.safety)
         log.cycle_time[k] = cmd.cycle_time
-        log.block_time[k] = cmd.timing
         log.count = k + 1
+
+    def _truth_scalars(self, k: int, truth) -> None:
+        log = self.log
+        log.min_distance[k] = truth.min_distance
+        log.contacts[k] = truth.contacts
+        log.enable[k] = truth.enabled
+        log.orientation[k] = truth.orientation
+        log.segment[k] = truth.segment
+
+    def on_stop(self, loop, result) -> None:
+        self.flush()
+
+    def flush(self) -> None:
+        """Copy the staged rows into the log's arrays."""
+        log = self.log
+        rows = np.flatnonzero(self._staged[:log.count])
+        if rows.size:
+            for name, a, b in self._columns:
+                column = getattr(log, name)
+                column[rows] = self._table[rows, a:b].reshape((rows.size,) + column.shape[1:])
+        self._staged[:] = False
+
+    def _grow(self) -> None:
+        self.flush()
+        self.log.grow()
+        table = np.zeros((self.log.capacity, self._table.shape[1]))
+        self._table = table
+        self._staged = np.zeros(self.log.capacity, dtype=bool)
 
     def _from_measurement(self, k: int, m) -> None:
         """No simulator: the 'truth' columns from the measured joints (nothing is applied)."""
