@@ -4,7 +4,8 @@
     python bench/run.py --out /tmp/b --quick   # a smoke run, ~1-2 min
     python -m bench.run --only cycle,qp        # a subset (cycle, profile, qp, sim, demo, formulations, campaign)
 
-1. cycle   -- LeadThroughController.step, Panda, three boxes, operator pushing (bench/cycle.py)
+1. cycle   -- LeadThroughController.step, Panda, three boxes, operator pushing (bench/cycle.py);
+              the true floor: that cycle's library calls replayed alone (bench/floor.py)
    profile -- cProfile of the same cycle (plain, and with compiled calls made visible)
 2. qp      -- QP shoot-out on the QPs of scenarios/exp1..4 (bench/qp_shootout.py)
 3. sim     -- real-time factor of Exp. 1 (bench/sim_speed.py)
@@ -189,6 +190,16 @@ def stage_cycle(args, model, results: dict) -> None:
                 f"p99.9 {summary['p99.9_us']:.0f} us, max {summary['max_us']:.0f} us; CPU median "
                 f"{summary['cpu_median_us']:.0f} us; rows in "
                 f"{100 * summary['fraction_cycles_with_obstacle_rows']:.0f} % of cycles")
+    from bench import floor
+
+    say("cycle: the floor, the Python cycle's library calls replayed alone (bench/floor.py)")
+    try:
+        out["floor"] = fl = floor.floor(cycles=min(args.cycles, 2000), model=model)
+        say(f"cycle: floor median {fl['floor_median_us']:.0f} us (" + ", ".join(
+            f"{k} {v:.0f}" for k, v in fl["parts_median_us"].items()) + " us)")
+    except Exception as exc:  # noqa: BLE001 - recorded, the other figures stand
+        out["floor"] = {"error": f"{type(exc).__name__}: {exc}"}
+        say(f"cycle: floor failed: {exc}")
     results["cycle"] = out
 
 
@@ -434,6 +445,15 @@ def write_readme(results: dict, path: Path, command: str) -> None:
                  f"itself in the profiled run: {fl['floor_us']:.0f} us) | {ratio:.1f}x | <= 2x | "
                  f"{_ok(ratio <= 2.0)} against a floor that is an upper bound (cProfile's per-call cost is in "
                  "it; LAPACK is, though the native observer does not call it) |")
+    tf = c.get("floor", {})
+    if tf.get("floor_median_us") and nat.get("gc_enabled"):
+        ratio = nat["gc_enabled"]["median_us"] / tf["floor_median_us"]
+        parts = ", ".join(f"{k} {v:.0f}" for k, v in tf["parts_median_us"].items())
+        L.append(f"| 1 | native median / true floor (the Python cycle's library calls replayed alone, no profiler, "
+                 f"`bench/floor.py`: median {tf['floor_median_us']:.0f} us, p99 {tf['floor_p99_us']:.0f} us; "
+                 f"{parts} us) | {ratio:.2f}x | <= 2x | {_ok(ratio <= 2.0)} |")
+    elif tf.get("error"):
+        L.append(f"| 1 | true floor (bench/floor.py) | failed: {tf['error']} | | |")
     q = results.get("qp", {})
     if q.get("goal"):
         sp = q["speedup_default_vs_qpoases"]
@@ -587,7 +607,10 @@ def write_readme(results: dict, path: Path, command: str) -> None:
           "C++ (`src/native/`; the motion stage in one call) with the controller's glue, the rest of the "
           "supervisor and the Command in Python. The *floor* is the Python cycle's compiled library calls "
           "alone (Pinocchio, coal, DAQP, LAPACK; profile part B, each call timed around itself, cProfile's "
-          "per-call cost included), summed per cycle: an upper bound, which the native cycle now beats.", "",
+          "per-call cost included), summed per cycle: an upper bound, which the native cycle now beats. "
+          "The *true floor* (`bench/floor.py`) records the same calls of the Python cycle, cycle by cycle with "
+          "copies of their arguments, and replays them alone, each cycle's calls timed together by "
+          "`perf_counter` without a profiler (fastest of 3 passes per cycle, median over the recorded cycles: up to 2,000, after the warm-up).", "",
           "## Machine", "",
           f"- CPU: {m['cpu']} ({m['cpu_mhz']} MHz), {m['logical_cpus']} logical CPUs ({m['usable_cpus']} usable)",
           f"- {m['platform']}, Python {m['python']}, OPENBLAS_NUM_THREADS={m['blas_threads']}",
