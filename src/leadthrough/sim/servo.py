@@ -59,12 +59,15 @@ class JointServo:
         self.q_ref = np.zeros(n)
         self.qd_ref = np.zeros(n)
         self.qdd_ref = np.zeros(n)
-        self.integral = np.zeros(n)  # [rad/s^2] k_i int(v_cmd - qd) dt
         self.t_ref = 0.0
         self._vcmd = np.zeros(n)
         self._gains = np.array([[self.kv], [self.ki * self.dt]])  # velocity error -> (a, integral step)
-        self._scaled = np.zeros((2, n))
-        self._acc, self._step = self._scaled[0], self._scaled[1]
+        # two (2, n) buffers, used in turn: row 0 the loop's acceleration, row 1 the next integral;
+        # ``integral`` is row 1 of the one used last
+        self._buffers = tuple((b, b[0], b[1]) for b in (np.zeros((2, n)), np.zeros((2, n))))
+        self._turn = 0
+        self.integral = self._buffers[1][2]  # [rad/s^2] k_i int(v_cmd - qd) dt
+        self._step = np.zeros(n)
         self._clipped = np.zeros(n)
         self._pos = np.zeros(n)
         self._vel = np.zeros(n)
@@ -126,9 +129,10 @@ class JointServo:
         for _ in range(self._steps_ahead):
             lags.append(ts - t)
             ts = ts + self.dt
+        if lags != self._lags:  # (nearly always the last period's: the column is kept)
+            self._coefficients[:, 0] = [0.5 * lag for lag in lags] + lags
         self._lags = lags
         self._next = 0
-        self._coefficients[:, 0] = [0.5 * lag for lag in lags] + lags
         table, positions = self._table, self._positions
         np.multiply(self.qdd_ref, self._coefficients, out=table)
         table += self.qd_ref
@@ -163,20 +167,24 @@ class JointServo:
         vcmd += vel
         _clip(vcmd, self._qd_lo, self._qd_hi, out=vcmd)
         vcmd -= qd  # the velocity error
-        np.multiply(vcmd, self._gains, out=self._scaled)  # kv (v_cmd - qd) and ki dt (v_cmd - qd)
-        acc, step = self._acc, self._step
-        acc += self.integral
+        buf, acc, following = self._buffers[self._turn]
+        integral = self.integral  # (row 1 of the other buffer)
+        np.multiply(vcmd, self._gains, out=buf)  # kv (v_cmd - qd), and the step ki dt (v_cmd - qd)
+        np.add(buf, integral, out=buf)  # a = kv (v_cmd - qd) + integral; integral + step
         np.dot(self.B_ref, acc, out=out)
         out += self.tau_ff
         clipped = self._clipped
         _clip(out, self._tau_lo, self._tau_hi, out=clipped)
+        self._turn = 1 - self._turn
+        self.integral = following
         if clipped.tobytes() == out.tobytes():  # within the effort limits (or NaN): nothing is clipped
-            self.integral += step
             return out
         # conditional integration: no winding further into a saturated torque
+        step = self._step
+        np.multiply(vcmd, self.ki * self.dt, out=step)
         saturated = ((out > self._tau_hi) & (step > 0.0)) | ((out < self._tau_lo) & (step < 0.0))
         step[saturated] = 0.0
-        self.integral += step
+        np.add(integral, step, out=following)
         np.minimum(out, self._tau_hi, out=out)
         np.maximum(out, self._tau_lo, out=out)
         return out
