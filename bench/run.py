@@ -562,7 +562,10 @@ def write_readme(results: dict, path: Path, command: str) -> None:
                           f"({100 * r['controller_share']:.0f} %)" for r in sim["runs"])
               + f". Per control cycle: {r0['per_cycle_total_us']:.0f} us in total, of which the controller "
               f"{r0['per_cycle_controller_us']:.0f} us; the rest is 4 MuJoCo steps with the servo, the "
-              "operator and the logging. Identification cache: "
+              "operator and the logging"
+              + (f" (one `mj_step` alone: {sim['physics']['mj_step_median_us']:.1f} us median, so "
+                 f"{sim['physics']['physics_per_cycle_us']:.0f} us of physics per cycle)" if sim.get("physics") else "")
+              + ". Identification cache: "
               + ("already filled" if (sim.get("identification") or {}).get("was_cached") else
                  f"filled first, {(sim.get('identification') or {}).get('seconds')} s (not in the timing)") + ".", ""]
     if demo:

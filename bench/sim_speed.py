@@ -45,6 +45,31 @@ def warm_identification(model: RobotModel, scenario) -> dict:
     return {"was_cached": cached, "seconds": round(time.perf_counter() - t0, 3), "cache": str(directory)}
 
 
+def physics_step_cost(model: RobotModel, scenario, steps: int = 4000) -> dict:
+    """Median wall time [us] of one ``mujoco.mj_step`` on the scenario's plant, called alone in
+    a loop (servo torques held at the start pose's gravity feed-forward, nobody pushing): the
+    part of a control cycle no Python work can remove, ``substeps`` of them per cycle."""
+    import mujoco
+
+    from leadthrough.sim.plant import Plant
+
+    pcfg = plant_config(scenario, model)
+    plant = Plant(model, pcfg, scenario.obstacles)
+    plant.reset(np.array(model.home if scenario.robot.q0 is None else scenario.robot.q0, dtype=float))
+    plant._ctrl_view[:] = plant.servo.tau_ff
+    m, d = plant.mj_model, plant.mj_data
+    perf = time.perf_counter
+    ts = np.empty(steps)
+    for i in range(steps):
+        t0 = perf()
+        mujoco.mj_step(m, d)
+        ts[i] = perf() - t0
+    substeps = int(round(pcfg.rate_hz / scenario.controller.rate_hz))
+    step = float(np.median(ts)) * 1e6
+    return {"mj_step_median_us": round(step, 2), "substeps_per_cycle": substeps,
+            "physics_per_cycle_us": round(substeps * step, 1), "steps_timed": steps}
+
+
 def exp1_speed(runs: int = 2, model: RobotModel | None = None, progress=None, backend: str = "python") -> dict:
     import dataclasses
 
@@ -78,12 +103,13 @@ def exp1_speed(runs: int = 2, model: RobotModel | None = None, progress=None, ba
             progress(1)
     rtf = [r["real_time_factor"] for r in out]
     best = max(range(len(out)), key=lambda i: rtf[i])
+    physics = physics_step_cost(model, scenario)
     return {
         "scenario": "scenarios/exp1.toml", "backend": backend, "duration_s": scenario.duration,
         "plant_rate_hz": scenario.plant.rate_hz, "controller_rate_hz": scenario.controller.rate_hz,
         "friction": scenario.friction, "identification": ident,
         "runs": out, "real_time_factor_median": round(float(np.median(rtf)), 2),
-        "real_time_factor_best": rtf[best], "goal": ">= 20x",
+        "real_time_factor_best": rtf[best], "goal": ">= 20x", "physics": physics,
         "met": bool(np.median(rtf) >= 20.0),
     }
 
