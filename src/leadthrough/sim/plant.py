@@ -243,8 +243,11 @@ class Plant:
         of a noisy plant) as they were, though it draws their noise as always; the truth and
         ``t`` are always updated."""
         m, d = self.mj_model, self.mj_data
-        tau = self.servo.torque(d.time, self._qpos_view, self._qvel_view, self._tau_cmd)
-        self._ctrl_view[:] = tau
+        tau = self.servo.torque(d.time, self._qpos_view, self._qvel_view, self._ctrl_view)
+        measure = not self._skip_measurement
+        self._skip_measurement = False
+        if measure or not self._noisy:  # the commanded torque, as measured (noise-free: a view of it)
+            self._tau_cmd[:] = tau
         if self._pushing or self._disturbed:
             applied = self._qfrc_applied
             applied[:] = 0.0
@@ -254,8 +257,6 @@ class Plant:
                 self._applied_view += self._joint_torque  # into the zeroed array, so holds no -0.0)
             self._sample.tau_ext_true[:] = self._applied_view
         mujoco.mj_step(m, d)
-        measure = not self._skip_measurement
-        self._skip_measurement = False
         self._fill_sample(measure)
         return self._sample
 
