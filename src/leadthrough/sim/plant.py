@@ -24,7 +24,6 @@ from .mujoco_model import POINT_OBSTACLE_RADIUS, build_mujoco, obstacle_kind
 from .servo import JointServo
 
 SIMULATION_VERSION = 3  # bump when the simulated physics or servo change (keys identification caches)
-_LINEAR_FIRST = np.array([3, 4, 5, 0, 1, 2])  # mj_objectVelocity's (angular, linear) -> (linear, angular)
 SERVO_RATE_SHARE = 0.1  # the velocity loops' bandwidth may be at most this share of the plant rate
 
 
@@ -169,6 +168,7 @@ class Plant:
         self._tcp_xpos = d.xpos[self.tcp_body]
         self._tcp_xmat = d.xmat[self.tcp_body].reshape(3, 3)
         self._twist = np.zeros(6)  # mj_objectVelocity's (angular, linear)
+        self._twist_swapped = self._twist.reshape(2, 3)[::-1]  # a view: (linear, angular)
         self._robot_geoms = np.array([i for i in range(m.ngeom) if m.geom_contype[i] == 1])
         self._obstacle_geoms = np.array([m.geom(name).id for name in self._obstacle_names], dtype=int)
         self._obstacle_geom_set = set(int(g) for g in self._obstacle_geoms)
@@ -337,7 +337,7 @@ class Plant:
         twist = self._twist
         mujoco.mj_objectVelocity(self.mj_model, self.mj_data, mujoco.mjtObj.mjOBJ_BODY,
                                  self.tcp_body, twist, 0)
-        np.take(twist, _LINEAR_FIRST, out=out)
+        np.copyto(out.reshape(2, 3), self._twist_swapped)  # (linear, angular)
         return out
 
     def tcp_pose_into(self, position: np.ndarray, rotation: np.ndarray) -> None:
