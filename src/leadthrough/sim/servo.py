@@ -61,6 +61,7 @@ class JointServo:
         self.qdd_ref = np.zeros(n)
         self.t_ref = 0.0
         self._vcmd = np.zeros(n)
+        self._kp = np.full(n, self.kp)  # (numpy multiplies by an array faster than by a Python float)
         self._gains = np.array([[self.kv], [self.ki * self.dt]])  # velocity error -> (a, integral step)
         # two (2, n) buffers, used in turn: row 0 the loop's acceleration, row 1 the next integral;
         # ``integral`` is row 1 of the one used last
@@ -163,7 +164,7 @@ class JointServo:
             pos, vel = self._reference(lag)
         # position loop on the interpolated reference, velocity command within the limit
         np.subtract(pos, q, out=vcmd)
-        vcmd *= self.kp
+        vcmd *= self._kp
         vcmd += vel
         _clip(vcmd, self._qd_lo, self._qd_hi, out=vcmd)
         vcmd -= qd  # the velocity error

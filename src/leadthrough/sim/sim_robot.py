@@ -76,6 +76,10 @@ class SimRobot(RobotInterface):
         self._q_start = np.zeros(n)
         self._qd_start = np.zeros(n)
         self._zero = np.zeros(n)
+        # dt and dt^2 / 2 [s, s^2] per joint (numpy multiplies by an array faster than by a float)
+        self._dt = np.full(n, self.period)
+        self._half_dt2 = np.full(n, 0.5 * self.period * self.period)
+        self._tmp = np.zeros(n)
         self.fault: str | None = None
         self._events: list[Event] = []
         self._speed_limit = UNSTABLE_SPEED_FACTOR * np.asarray(model.qd_max, dtype=float)
@@ -168,12 +172,12 @@ class SimRobot(RobotInterface):
         else:
             # the step's start, from the command by eqs. (28), (29) (it is not the previous
             # command after the controller restarted its references from the measurement)
-            dt = self.period
-            qd_start, q_start = self._qd_start, self._q_start
+            qd_start, q_start, dt, tmp = self._qd_start, self._q_start, self._dt, self._tmp
             np.multiply(command.u, dt, out=qd_start)
             np.subtract(command.qd_ref, qd_start, out=qd_start)
-            np.multiply(command.u, 0.5 * dt * dt, out=q_start)
-            q_start += dt * qd_start
+            np.multiply(command.u, self._half_dt2, out=q_start)
+            np.multiply(qd_start, dt, out=tmp)
+            q_start += tmp
             np.subtract(command.q_ref, q_start, out=q_start)
             plant.set_reference(q_start, qd_start, command.u)
             self._q_hold[:] = command.q_ref
