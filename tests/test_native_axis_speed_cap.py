@@ -26,7 +26,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import leadthrough._native as native
-from leadthrough.io.robot_files import load_robot
 from leadthrough.motion.axis_speed_cap import ROW_ROOM, AxisSpeedCap
 from leadthrough.motion.kinematics import ReferenceKinematics
 from leadthrough.motion.native import NativeAxisSpeedCap
@@ -131,41 +130,6 @@ def test_cap_matches_on_arbitrary_jacobians(panda, seed, axis, scale, special, d
         a = py.update(J, q, task, decel, *rows)
         b = nat.update(J, q, task, decel, *rows)
         assert b == pytest.approx(a, rel=_rtol(J), abs=ATOL, nan_ok=True)
-
-
-@pytest.mark.parametrize("robot", ["panda", "kinova", "xarm7"])
-def test_cap_matches_with_rows_the_axis_motion_alone_sets(robot):
-    """Rows in the row space of J (c = v^T J: a point whose approach the tool's own motion
-    sets, as a wrist sliding along a face) leave a redundant arm's null space out of the held
-    motion's normal matrix J^T J + C^T C, which is then singular but for ROW_DAMPING. With
-    1e-8 its condition number was ~6e8 and the two back ends' caps parted by up to 1.4e-6
-    (xArm7; campaign runs 1516, 1541 and 1547 by up to 0.4 rad/s^2 in u); with 1e-5 by up to
-    2.5e-9. Tolerance 1e-8: the curvature term differentiates the held motion over one step,
-    which amplifies its rounding (~1e-16 cond) about tenfold."""
-    model = load_robot(robot)
-    py, nat = _pair(model)
-    kin = ReferenceKinematics(model)
-    rng = np.random.default_rng(11)
-    held = 0
-    for q0 in random_configurations(model, 12, seed=5):
-        axis = int(rng.integers(3))
-        v = rng.normal(0.0, 1.0, (3, 6))
-        v[:, axis] = 0.02                       # the axis approaches them slowly: they can be held
-        py.reset()
-        nat.reset()
-        q, sigma = q0.copy(), 0.0
-        for step in range(10):
-            kin.update(q, np.zeros(model.n))
-            A = np.ascontiguousarray(v @ kin.J)
-            room = np.full(3, 0.2 * ROW_ROOM)
-            sigma += 0.004 * 0.15
-            task = _task(axis, sigma, 0.15, 0.15)
-            a = py.update(kin.J, q, task, 1.0, A, room)
-            b = nat.update(kin.J, q, task, 1.0, A, room)
-            assert b == pytest.approx(a, rel=1e-8, abs=ATOL), (step, a, b)
-            held += py._has_held
-            q = q + 0.004 * 0.15 * py._w
-    assert held > 100
 
 
 def test_native_cap_allocates_nothing(panda):

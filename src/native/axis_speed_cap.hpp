@@ -10,7 +10,7 @@ namespace leadthrough {
 
 constexpr double AXIS_SPEED_SHARE = 0.5;   // of each joint's velocity / braking room
 constexpr double ROW_ROOM = 0.002;         // [m] rows with less room shape the joint motion
-constexpr double ROW_DAMPING = 1e-5;       // regularisation of the constrained joint motion
+constexpr double ROW_DAMPING = 1e-8;       // regularisation of the constrained joint motion
 constexpr double ROW_CONFLICT = 0.1;       // relative residual above which the rows block the axis
 
 class AxisSpeedCap {

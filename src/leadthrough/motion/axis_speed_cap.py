@@ -12,7 +12,7 @@ from .task_target import TaskTarget
 
 AXIS_SPEED_SHARE = 0.5  # of each joint's velocity / braking room the axis motion may use
 ROW_ROOM = 0.002  # [m] obstacle rows with less room than this shape the axis's joint motion
-ROW_DAMPING = 1e-5  # regularisation of the constrained joint motion (see update)
+ROW_DAMPING = 1e-8  # regularisation of the constrained joint motion (see update)
 ROW_CONFLICT = 0.1  # relative residual above which the rows block the axis motion
 
 
