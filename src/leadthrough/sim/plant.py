@@ -23,7 +23,7 @@ from ..robot.model import RobotModel
 from .mujoco_model import POINT_OBSTACLE_RADIUS, build_mujoco, obstacle_kind
 from .servo import JointServo
 
-SIMULATION_VERSION = 3  # bump when the simulated physics or servo change (keys identification caches)
+SIMULATION_VERSION = 4  # bump when the simulated physics or servo change (keys identification caches)
 SERVO_RATE_SHARE = 0.1  # the velocity loops' bandwidth may be at most this share of the plant rate
 
 
