@@ -86,6 +86,11 @@ double AxisSpeedCap::update(const double* J_, const double* q, const double* gam
 }
 
 double AxisSpeedCap::joint_cap(const Eigen::VectorXd& w, const double* q, double direction, double deceleration) {
+  // the axis brakes at most as hard as the cap may ask and as every joint's share of its
+  // acceleration limit allows (axis_speed_cap.py: _joint_cap)
+  double axis = deceleration;
+  if (direction != 0.0)
+    for (int i = 0; i < n; ++i) axis = py_min(axis, qdd_share_[i] / (std::fabs(w[i]) + 1e-300));
   for (int i = 0; i < n; ++i) {
     const double absw = std::fabs(w[i]) + 1e-300;   // a joint the axis does not move has no limit
     double cap = qd_share_[i];
@@ -94,7 +99,7 @@ double AxisSpeedCap::joint_cap(const Eigen::VectorXd& w, const double* q, double
       const bool heading_up = (w[i] > 0.0) == (direction > 0.0);
       double room = heading_up ? q_max[i] - q[i] : q[i] - q_min[i];
       room = np_max(room, 0.0);
-      const double decel = np_min(absw * deceleration, qdd_share_[i]);
+      const double decel = absw * axis;
       room *= decel;
       room *= 2.0;
       cap = np_min(cap, std::sqrt(room));   // (continuous joints: inf room, no effect)

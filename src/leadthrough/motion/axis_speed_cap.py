@@ -20,9 +20,9 @@ class AxisSpeedCap:
     """For the minimum-norm joint motion w = J^+ Gamma per unit of axis speed (qd = w sd):
 
     - velocity: |w_i| sd <= share qd_max_i, and <= the speed from which joint i still stops
-      before the limit it is heading for, sqrt(2 a_i room_i), with a_i the deceleration the
-      joint gets when the axis brakes as hard as the cap may ask, min(share qdd_max_i,
-      |w_i| deceleration);
+      before the limit it is heading for, sqrt(2 a_i room_i), with a_i = |w_i| a the
+      deceleration the joint gets when the axis brakes as hard as the cap may ask and every
+      joint can follow, a = min(deceleration, min_j share qdd_max_j / |w_j|);
     - acceleration: following the axis at constant speed takes qdd = (dw/ds) sd^2, so
       sd <= sqrt(share qdd_max_i / |dw_i/ds|), dw/ds from the last two cycles.
 
@@ -139,9 +139,17 @@ class AxisSpeedCap:
             np.subtract(self.q_max, q, out=room)
             np.copyto(room, q - self.q_min, where=~heading_up)
             np.maximum(room, 0.0, out=room)
+            # the axis brakes at most as hard as the cap may ask and as every joint's share of
+            # its acceleration limit allows (|w_j| a <= share qdd_max_j); each joint then slows
+            # at |w_i| times that. A joint's own limit alone (min(|w_i| a, share qdd_max_i))
+            # assumed the axis could brake at ``deceleration`` when another joint could not
+            # follow: near its limit the wrist needed the axis to stop faster than the shoulder
+            # can (TALOS arm, joint 1 at 2 rad/s^2), the motion QP became infeasible and the
+            # relaxed one took the tool 2.2 mm off its axis (campaign seed 1074).
             decel = self._decel
-            np.multiply(absw, deceleration, out=decel)
-            np.minimum(decel, self._qdd_share, out=decel)
+            np.divide(self._qdd_share, absw, out=decel)
+            axis = min(deceleration, float(decel.min()))
+            np.multiply(absw, axis, out=decel)
             room *= decel
             room *= 2.0
             np.sqrt(room, out=room)

@@ -1,0 +1,91 @@
+"""The tool stays on its axis in the campaign runs that left it (issue 14 item 5).
+
+Two causes, each with a test that fails without its fix:
+
+* the joint servo's integral action was slow (w^2 / 8, pole -0.11 w): while an axis motion
+  slowed down, the joints lagged the changing static friction by different amounts and the true
+  tool left its axis by 0.11-0.16 mm while the commanded one stayed within 2 um (campaign seeds
+  1006 xarm7: 27 off-axis cycles, 1028 ur3: 44, 1064 kinova: 15, 1070 xarm7: 12, 1078 xarm7: 14);
+* the axis speed cap let each joint brake as hard as its own acceleration limit allowed, when
+  the axis itself could brake only as hard as its slowest joint: the TALOS arm's wrist near its
+  limit needed a deceleration its shoulder (2 rad/s^2) could not follow, and the relaxed QP took
+  the commanded tool 2.2 mm off its axis over 77 cycles (seed 1074).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from leadthrough.apps.campaign.draw import default_robots, model_for, random_scenario, robot_for
+from leadthrough.motion.axis_speed_cap import AXIS_SPEED_SHARE, AxisSpeedCap
+from leadthrough.motion.task_target import TaskTarget
+from leadthrough.scenario.runner import run_scenario
+from leadthrough.scenario.schema import scenario_from_dict
+
+# campaign seeds (robots: every bundled arm, seed % 8) whose true tool left its axis by
+# 0.11-0.16 mm with the old servo, their commanded tool staying on it
+LAG_SEEDS = {1006: "xarm7", 1028: "ur3", 1064: "kinova", 1070: "xarm7", 1078: "xarm7"}
+
+
+@pytest.mark.parametrize("seed", sorted(LAG_SEEDS), ids=lambda s: f"{s}-{LAG_SEEDS[s]}")
+def test_the_true_tool_stays_on_its_axis_while_an_axis_motion_slows(seed):
+    robot = robot_for(seed, default_robots())
+    assert robot == LAG_SEEDS[seed]
+    result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
+    assert result.metrics["status"] == "ok"
+    assert result.metrics["off_axis_cycles"] == 0
+
+
+def _cap(cls, qdd_max, q, q_max, deceleration):
+    """The cap for two joints that both move at 1 rad/s per m/s of the axis (w = J^+ e_x = (1, 1))."""
+    cap = cls([-10.0, -10.0], q_max, [5.0, 5.0], qdd_max, 0.004)
+    J = np.zeros((6, 2))
+    J[0] = 0.5
+    task = TaskTarget(gamma=np.array([1.0, 0, 0, 0, 0, 0]), sigma_dot=0.1, sigma_dot_ref=0.1)
+    return cap.update(J, np.asarray(q, dtype=float), task, deceleration)
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_the_axis_brakes_only_as_hard_as_its_slowest_joint_can_follow(backend):
+    cls = AxisSpeedCap
+    if backend == "native":
+        from leadthrough.motion.native import NativeAxisSpeedCap as cls
+    q, q_max, room = [0.0, 0.0], [10.0, 0.05], 0.05  # joint 2 heads for its limit, 0.05 rad away
+    deceleration = 1.25  # [m/s^2] the most the cap may ask the axis to brake
+    # joint 1 may use half of its 2 rad/s^2: the axis (|w_1| = 1) brakes at 1 m/s^2, not 1.25,
+    # so joint 2 slows at |w_2| 1 m/s^2 = 1 rad/s^2 and stops in its room from sqrt(2 1 0.05)
+    axis = min(deceleration, AXIS_SPEED_SHARE * 2.0 / 1.0)
+    # (rel 1e-8: the cap regularises J J^T by 1e-10)
+    assert _cap(cls, [2.0, 15.0], q, q_max, deceleration) == pytest.approx(math.sqrt(2.0 * axis * room), rel=1e-8)
+    # with joint 1 as quick as joint 2 the axis brakes at the deceleration asked
+    assert _cap(cls, [15.0, 15.0], q, q_max, deceleration) == pytest.approx(
+        math.sqrt(2.0 * deceleration * room), rel=1e-8)
+
+
+def test_a_shoulder_slower_than_its_wrist_stops_the_axis_on_its_axis():
+    """Seed 1074 (TALOS arm, no obstacles): the relaxed QP ran 77 cycles and the commanded tool
+    (the forward kinematics of q_ref) left its axis by 2.2 mm."""
+    seed = 1074
+    robot = robot_for(seed, default_robots())
+    model = model_for(robot)
+    result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model)
+    log = result.log
+    assert result.metrics["qp_failures"] <= 2
+    k = log.count
+    state = log.state[:k]
+    starts = np.flatnonzero((state >= 2) & (np.concatenate(([-1], state[:-1])) != state))
+    worst = 0.0
+    for a in starts:
+        run = np.flatnonzero(state[a:] != state[a])
+        b = a + (int(run[0]) if run.size else k - a)
+        offset = int(state[a]) - 2
+        if offset >= 3:
+            continue
+        e = np.eye(3)[offset]
+        p = np.array([model.tcp_pose(log.q_ref[i]).position for i in range(a, b)])
+        d = p - p[0]
+        worst = max(worst, float(np.linalg.norm(d - np.outer(d @ e, e), axis=1).max()))
+    assert worst < 1e-4  # [m] (was 2.2e-3)
