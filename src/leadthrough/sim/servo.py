@@ -7,18 +7,20 @@ reference so that every mode of the arm has the loops' bandwidth (a fixed per-jo
 would be unstable in the arm's light modes, e.g. two parallel joints turning opposite ways):
 
     v_cmd = clip(qd_ref + k_p (q_ref - q), -qd_max, qd_max)              position loop [1/s]
-    a     = w (v_cmd - qd) + w^2 / 4 int(v_cmd - qd) dt                  velocity loop (PI)
+    a     = w (v_cmd - qd) + 3 w^2 / 16 int(v_cmd - qd) dt               velocity loop (PI)
     tau   = B(q_ref) a + G(q_ref) + B(q_ref) qdd_ref                      [N m], model feed-forward
     tau    clipped at the effort limit (the integrator stops winding while it is)
 
 with k_p = w / 4 for the velocity loop's bandwidth w = 2 pi ``bandwidth_hz``: closed-loop
-poles at -0.41 w +- 0.43 w j and -0.18 w (damping >= 0.69). The slow real pole sets how fast a
+poles at -0.42 w +- 0.36 w j and -0.15 w (damping >= 0.76). The slow real pole sets how fast a
 changing disturbance is rejected: a disturbance acceleration that ramps at r [rad/s^3] (static
 friction in its transition as a joint slows, Coriolis as the speeds change) leaves a joint
-r / (k_i k_p) behind, 16 r / w^3. With the integral at w^2 / 8 (PI zero at w / 8, poles
--0.44 w +- 0.28 w j, -0.11 w) that was twice as much, and the joints' different lags bent
-the tool's path by 0.11-0.16 mm while an axis motion slowed down (campaign seeds 1006, 1028,
-1064, 1070, 1078; the commanded path stayed within 2 um of the axis). The velocity command never exceeds
+r / (k_i k_p) behind, 21 r / w^3. With the integral at w^2 / 8 (poles -0.44 w +- 0.28 w j,
+-0.11 w) that was 32 r / w^3, and the joints' different lags bent the tool's path by
+0.11-0.16 mm while an axis motion slowed down (campaign seeds 1006, 1064, 1070, 1078; the
+commanded path stayed within 2 um of the axis). At w^2 / 4 (damping 0.69) the TALOS arm's
+3 N m wrist, overpowered by a push twice as hard as normal, ran away to its velocity limit
+(tests/test_arms.py). The velocity command never exceeds
 the joint's velocity limit, and the integral action holds a constant disturbance with no
 steady deflection. Between two controller cycles the servo follows the quadratic hold of the
 references, eqs. (28), (29): ``q_ref + qd_ref tau + qdd_ref tau^2 / 2``.
@@ -31,7 +33,7 @@ import numpy as np
 from ..robot.model import RobotModel
 
 POSITION_LOOP_SHARE = 0.25  # k_p = share * w
-INTEGRAL_SHARE = 0.25       # K_i / J = share * w^2 (PI zero at w / 4)
+INTEGRAL_SHARE = 0.1875     # K_i / J = share * w^2 (PI zero at 3 w / 16)
 
 
 class JointServo:
