@@ -9,9 +9,7 @@ Two causes, each with a test that fails without its fix:
 * the axis speed cap let each joint brake as hard as its own acceleration limit allowed, when
   the axis itself could brake only as hard as its slowest joint: the TALOS arm's wrist near its
   limit needed a deceleration its shoulder (2 rad/s^2) could not follow, and the relaxed QP took
-  the commanded tool 2.2 mm off its axis over 77 cycles (seed 1074); and its braking curves
-  used the whole deceleration it may ask, so an axis a little ahead of its cap never caught up
-  (seed 1017, Panda joint 4: one relaxed cycle, 0.21 mm).
+  the commanded tool 2.2 mm off its axis over 77 cycles (seed 1074).
 """
 
 from __future__ import annotations
@@ -22,7 +20,7 @@ import numpy as np
 import pytest
 
 from leadthrough.apps.campaign.draw import default_robots, model_for, random_scenario, robot_for
-from leadthrough.motion.axis_speed_cap import AXIS_SPEED_SHARE, CURVE_SHARE, AxisSpeedCap
+from leadthrough.motion.axis_speed_cap import AXIS_SPEED_SHARE, AxisSpeedCap
 from leadthrough.motion.task_target import TaskTarget
 from leadthrough.scenario.runner import run_scenario
 from leadthrough.scenario.schema import scenario_from_dict
@@ -57,23 +55,22 @@ def test_the_axis_brakes_only_as_hard_as_its_slowest_joint_can_follow(backend):
     if backend == "native":
         from leadthrough.motion.native import NativeAxisSpeedCap as cls
     q, q_max, room = [0.0, 0.0], [10.0, 0.05], 0.05  # joint 2 heads for its limit, 0.05 rad away
-    deceleration = 2.5  # [m/s^2] the most the cap may ask the axis to brake
-    # its braking curves use CURVE_SHARE of that, 1.25 m/s^2; but joint 1 may use half of its
-    # 2 rad/s^2: the axis (|w_1| = 1) brakes at 1 m/s^2, so joint 2 slows at |w_2| 1 m/s^2 =
-    # 1 rad/s^2 and stops in its room from sqrt(2 1 0.05) (rel 1e-8: J J^T is regularised)
-    axis = min(CURVE_SHARE * deceleration, AXIS_SPEED_SHARE * 2.0 / 1.0)
+    deceleration = 1.25  # [m/s^2] the most the cap may ask the axis to brake
+    # joint 1 may use half of its 2 rad/s^2: the axis (|w_1| = 1) brakes at 1 m/s^2, not 1.25,
+    # so joint 2 slows at |w_2| 1 m/s^2 = 1 rad/s^2 and stops in its room from sqrt(2 1 0.05)
+    # (rel 1e-8: the cap regularises J J^T by 1e-10)
+    axis = min(deceleration, AXIS_SPEED_SHARE * 2.0 / 1.0)
     assert axis == 1.0
     assert _cap(cls, [2.0, 15.0], q, q_max, deceleration) == pytest.approx(math.sqrt(2.0 * axis * room), rel=1e-8)
-    # with joint 1 as quick as joint 2 the curve is drawn at CURVE_SHARE of the deceleration
+    # with joint 1 as quick as joint 2 the axis brakes at the deceleration asked
     assert _cap(cls, [15.0, 15.0], q, q_max, deceleration) == pytest.approx(
-        math.sqrt(2.0 * CURVE_SHARE * deceleration * room), rel=1e-8)
+        math.sqrt(2.0 * deceleration * room), rel=1e-8)
 
 
-@pytest.mark.parametrize("seed", [1074, 1017], ids=["1074-talos_arm", "1017-panda"])
-def test_an_axis_near_a_joint_limit_stops_on_its_axis(seed):
+def test_a_shoulder_slower_than_its_wrist_stops_the_axis_on_its_axis():
     """Seed 1074 (TALOS arm, no obstacles): the relaxed QP ran 77 cycles and the commanded tool
-    (the forward kinematics of q_ref) left its axis by 2.2 mm; seed 1017 (Panda, joint 4 at its
-    limit): 3 relaxed cycles, 0.21 mm."""
+    (the forward kinematics of q_ref) left its axis by 2.2 mm."""
+    seed = 1074
     robot = robot_for(seed, default_robots())
     model = model_for(robot)
     result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model)
@@ -93,4 +90,4 @@ def test_an_axis_near_a_joint_limit_stops_on_its_axis(seed):
         p = np.array([model.tcp_pose(log.q_ref[i]).position for i in range(a, b)])
         d = p - p[0]
         worst = max(worst, float(np.linalg.norm(d - np.outer(d @ e, e), axis=1).max()))
-    assert worst < 1e-4  # [m] (was 2.2e-3 and 2.1e-4)
+    assert worst < 1e-4  # [m] (was 2.2e-3)

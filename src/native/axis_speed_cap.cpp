@@ -7,7 +7,6 @@ namespace leadthrough {
 
 namespace {
 constexpr double INF = std::numeric_limits<double>::infinity();
-constexpr double kCurveShare = 0.5;  // axis_speed_cap.py: CURVE_SHARE
 // numpy's maximum and minimum: a NaN in either argument gives NaN
 inline double np_max(double a, double b) { return std::isnan(a) || std::isnan(b) ? std::nan("") : (a >= b ? a : b); }
 inline double np_min(double a, double b) { return std::isnan(a) || std::isnan(b) ? std::nan("") : (a <= b ? a : b); }
@@ -89,7 +88,7 @@ double AxisSpeedCap::update(const double* J_, const double* q, const double* gam
 double AxisSpeedCap::joint_cap(const Eigen::VectorXd& w, const double* q, double direction, double deceleration) {
   // the axis brakes at most as hard as the cap may ask and as every joint's share of its
   // acceleration limit allows (axis_speed_cap.py: _joint_cap)
-  double axis = kCurveShare * deceleration;
+  double axis = deceleration;
   if (direction != 0.0)
     for (int i = 0; i < n; ++i) axis = py_min(axis, qdd_share_[i] / (std::fabs(w[i]) + 1e-300));
   for (int i = 0; i < n; ++i) {

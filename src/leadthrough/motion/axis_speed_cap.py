@@ -14,11 +14,6 @@ AXIS_SPEED_SHARE = 0.5  # of each joint's velocity / braking room the axis motio
 ROW_ROOM = 0.002  # [m] obstacle rows with less room than this shape the axis's joint motion
 ROW_DAMPING = 1e-8  # regularisation of the constrained joint motion (see update)
 ROW_CONFLICT = 0.1  # relative residual above which the rows block the axis motion
-# the braking curves use at most this share of the deceleration the cap may ask: an axis a
-# little faster than its cap catches up with it (a curve drawn at the full deceleration falls
-# faster than the axis can brake once the joint is ahead of it, and near the limit the joint's
-# own bound (26c) then needs its whole acceleration: relaxed QP, seed 1017)
-CURVE_SHARE = 0.5
 
 
 class AxisSpeedCap:
@@ -27,7 +22,7 @@ class AxisSpeedCap:
     - velocity: |w_i| sd <= share qd_max_i, and <= the speed from which joint i still stops
       before the limit it is heading for, sqrt(2 a_i room_i), with a_i = |w_i| a the
       deceleration the joint gets when the axis brakes as hard as the cap may ask and every
-      joint can follow, a = min(CURVE_SHARE deceleration, min_j share qdd_max_j / |w_j|);
+      joint can follow, a = min(deceleration, min_j share qdd_max_j / |w_j|);
     - acceleration: following the axis at constant speed takes qdd = (dw/ds) sd^2, so
       sd <= sqrt(share qdd_max_i / |dw_i/ds|), dw/ds from the last two cycles.
 
@@ -153,7 +148,7 @@ class AxisSpeedCap:
             # relaxed one took the tool 2.2 mm off its axis (campaign seed 1074).
             decel = self._decel
             np.divide(self._qdd_share, absw, out=decel)
-            axis = min(CURVE_SHARE * deceleration, float(decel.min()))
+            axis = min(deceleration, float(decel.min()))
             np.multiply(absw, axis, out=decel)
             room *= decel
             room *= 2.0
