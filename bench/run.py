@@ -607,8 +607,8 @@ def write_readme(results: dict, path: Path, command: str) -> None:
           "compiled calls so their time is not charged to the calling Python function.", "",
           "Back ends (issue 15): the cycle stage runs the same workload with `backend = \"python\"` and "
           "`backend = \"native\"` one after the other in one run. The native back end runs every block in "
-          "C++ (`src/native/`; the motion stage in one call) with the controller's glue, the rest of the "
-          "supervisor and the Command in Python. The *floor* is the Python cycle's compiled library calls "
+          "C++ (`src/native/`; the motion stage in one call, the supervisor's checks too) with the controller's "
+          "glue, the conversion of the supervisor's events and the Command in Python. The *floor* is the Python cycle's compiled library calls "
           "alone (Pinocchio, coal, DAQP, LAPACK; profile part B, each call timed around itself, cProfile's "
           "per-call cost included), summed per cycle: an upper bound, which the native cycle now beats. "
           "The *true floor* (`bench/floor.py`) records the same calls of the Python cycle, cycle by cycle with "
