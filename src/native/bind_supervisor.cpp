@@ -32,6 +32,12 @@ void need_size(const In1& a, std::size_t size, const char* name) {
 constexpr const char* KIND_NAMES[SUP_EVENT_KINDS] = {
     "malformed", "non_finite", "out_of_range", "stale", "missed_samples", "jump", "excessive_wrench",
     "joint_near_limit", "deadline_overrun", "references_non_finite", "note"};
+// an event kind given by Python: one of the SUP_EVENT_KINDS codes
+void need_kind(int kind, const char* name) {
+  if (kind < 0 || kind >= SUP_EVENT_KINDS)
+    throw std::invalid_argument(std::string(name) + " = " + std::to_string(kind) + ": must be in [0, " +
+                                std::to_string(SUP_EVENT_KINDS) + ")");
+}
 }  // namespace
 
 void bind_supervisor(nb::module_& m) {
@@ -91,16 +97,12 @@ void bind_supervisor(nb::module_& m) {
              return s.check_cycle(t, cycle_time);
            }, "t"_a, "cycle_time"_a)
       .def("stop", [](Supervisor& s, double t, int cause, int note) {
-             if (cause < 0 || cause >= SUP_EVENT_KINDS)
-               throw std::invalid_argument("cause = " + std::to_string(cause) + ": must be in [0, " +
-                                           std::to_string(SUP_EVENT_KINDS) + ")");
+             need_kind(cause, "cause");
              CountingScope scope;
              return s.stop(t, cause, note);
            }, "t"_a, "cause"_a, "note"_a = -1)
       .def("note", [](Supervisor& s, double t, int kind, int note) {
-             if (kind < 0 || kind >= SUP_EVENT_KINDS)
-               throw std::invalid_argument("kind = " + std::to_string(kind) + ": must be in [0, " +
-                                           std::to_string(SUP_EVENT_KINDS) + ")");
+             need_kind(kind, "kind");
              CountingScope scope;
              return s.note(t, kind, note);
            }, "t"_a, "kind"_a, "note"_a)
