@@ -35,7 +35,10 @@ from ..robot.model import RobotModel
 
 POSITION_LOOP_SHARE = 0.25  # k_p = share * w
 INTEGRAL_SHARE = 0.1875     # K_i / J = share * w^2 (PI zero at 3 w / 16)
-_clip = np._core.umath.clip  # np.clip's ufunc, without its Python wrapper
+try:  # np.clip's ufunc, without its Python wrapper (numpy 2 moved numpy.core to numpy._core)
+    from numpy._core.umath import clip as _clip
+except ImportError:  # numpy 1.26, inside the pinned range
+    from numpy.core.umath import clip as _clip
 
 
 class JointServo:
