@@ -56,7 +56,8 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE
   src/native/axis_speed_cap.cpp src/native/task.cpp
   src/native/bind_blocks.cpp
   # the motion stage of Fig. 2 in one call
-  src/native/stage.cpp src/native/bind_stage.cpp)
+  src/native/stage.cpp src/native/bind_stage.cpp
+  src/native/controller.cpp src/native/bind_controller.cpp)
 target_include_directories(_native SYSTEM PRIVATE ${DAQP_INCLUDE_DIR} ${PINOCCHIO_INCLUDE_DIR} ${EIGEN3_INCLUDE_DIR} ${BOOST_INCLUDE_DIR})
 # what pinocchio's CMake target would define (pinocchioTargets.cmake), minus template instantiation
 target_compile_definitions(_native PRIVATE

@@ -12,7 +12,7 @@
 namespace leadthrough {
 
 namespace {
-using RowMap3 = Eigen::Map<const RowMat3>;
+using RowMap3 = Eigen::Map<const RowMatrix3>;
 using CVec3 = Eigen::Map<const Eigen::Vector3d>;
 }  // namespace
 

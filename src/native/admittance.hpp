@@ -7,7 +7,7 @@
 
 namespace leadthrough {
 
-using RowMat3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;   // numpy's layout
+using RowMatrix3 = Eigen::Matrix<double, 3, 3, Eigen::RowMajor>;   // numpy's layout
 
 // 1-DOF mu_prj = M sdd + D sd, discretised by eqs. (11), (12)
 class AdmittanceFilter {
@@ -52,12 +52,12 @@ class RotationAdmittance {
 
   AdmittanceFilter filter;
   int axis = -1;
-  RowMat3 R_ref = RowMat3::Identity();
+  RowMatrix3 R_ref = RowMatrix3::Identity();
   Eigen::Vector3d omega_ref = Eigen::Vector3d::Zero();
 
  private:
   void publish();
-  RowMat3 R0_ = RowMat3::Identity();
+  RowMatrix3 R0_ = RowMatrix3::Identity();
   Eigen::Matrix3d tmp_ = Eigen::Matrix3d::Identity();   // column-major: log3 returns a column vector
   Eigen::Vector3d w_ = Eigen::Vector3d::Zero();   // theta e_axis
 };
@@ -72,12 +72,12 @@ class PlainAdmittance6D {
 
   double dt;
   Eigen::Vector3d p_ref = Eigen::Vector3d::Zero();
-  RowMat3 R_ref = RowMat3::Identity();
+  RowMatrix3 R_ref = RowMatrix3::Identity();
   Eigen::Matrix<double, 6, 1> twist_ref = Eigen::Matrix<double, 6, 1>::Zero(), accel = Eigen::Matrix<double, 6, 1>::Zero();
 
  private:
   Eigen::Matrix<double, 6, 1> inv_m_, d_, f_, step_;   // step_ = [dp; phi]
-  RowMat3 Rtmp_ = RowMat3::Identity();
+  RowMatrix3 Rtmp_ = RowMatrix3::Identity();
 };
 
 }  // namespace leadthrough

@@ -31,7 +31,8 @@ void need_size(const In1& a, std::size_t size, const char* name) {
 
 constexpr const char* KIND_NAMES[SUP_EVENT_KINDS] = {
     "malformed", "non_finite", "out_of_range", "stale", "missed_samples", "jump", "excessive_wrench",
-    "joint_near_limit", "deadline_overrun", "references_non_finite", "note"};
+    "joint_near_limit", "deadline_overrun", "references_non_finite", "note", "rows_unavailable", "qp_fallback",
+    "qp_recovered", "enable_released_moving", "orientation_toggled_moving", "protective_stop_reset"};
 // an event kind given by Python: one of the SUP_EVENT_KINDS codes
 void need_kind(int kind, const char* name) {
   if (kind < 0 || kind >= SUP_EVENT_KINDS)
@@ -115,7 +116,8 @@ void bind_supervisor(nb::module_& m) {
              for (int i = 0; i < s.pending(); ++i) {
                const SupervisorEvent& e = s.event(i);
                out.append(nb::make_tuple(e.kind, e.outcome, e.t, e.joint, e.signals, e.note, e.consecutive,
-                                         e.missed, e.step, e.force, e.moment, e.cycle_time, e.q, e.last_t));
+                                         e.missed, e.step, e.force, e.moment, e.cycle_time, e.q, e.last_t,
+                                         e.motion_status, e.slack));
              }
              nb::tuple result = nb::make_tuple(out, s.dropped(), s.dropped_t());
              s.clear_events();

@@ -79,12 +79,16 @@ int AxisStateMachine::update(bool enabled, bool orientation, int majority, bool 
   return state;
 }
 
-void AxisStateMachine::go(int next, int cause, double t) {
+void AxisStateMachine::record(double t, int from_state, int to_state, int cause) {
   // a bounded deque: the oldest transition is dropped when full (deque(maxlen=...))
   const int cap = static_cast<int>(events_.size());
   if (count_ == cap) { first_ = (first_ + 1) % cap; --count_; }
-  events_[(first_ + count_) % cap] = Transition{t, state, next, cause};
+  events_[(first_ + count_) % cap] = Transition{t, from_state, to_state, cause};
   ++count_;
+}
+
+void AxisStateMachine::go(int next, int cause, double t) {
+  record(t, state, next, cause);
   state = next;
   n.fill(0.0);
   if (next >= TRANSLATE_X) {

@@ -49,6 +49,9 @@ class AxisStateMachine {
   int pending() const { return count_; }
   const Transition& event(int i) const { return events_[(first_ + i) % events_.size()]; }
   void clear_events() { first_ = 0; count_ = 0; }
+  // a transition made outside the machine (plain mode, controller.cpp): queued like the
+  // machine's own, the state is not changed
+  void record(double t, int from_state, int to_state, int cause);
 
   int state = DISABLED, axis = NO_AXIS, mode = 0;   // mode: 0 none, 1 translation, 2 rotation
   bool entered_axis = false;

@@ -191,6 +191,15 @@ bool Supervisor::note(double t, int kind, int note_index) {
   return room;
 }
 
+// Supervisor.note(t, kind, status=..., slack=...) of the controller (controller.py, step)
+void Supervisor::note_motion(double t, int kind, int motion_status, double slack) {
+  SupervisorEvent e;
+  e.kind = kind;
+  e.motion_status = motion_status;
+  e.slack = slack;
+  push(t, e);
+}
+
 // Supervisor.stop: latches; only the first stop raises an event
 int Supervisor::stop_with(double t, SupervisorEvent e) {
   if (!stopped) {

@@ -33,6 +33,14 @@ enum SupervisorEventKind : int {
   SUP_DEADLINE_OVERRUN,
   SUP_REFERENCES_NON_FINITE,
   SUP_NOTE,
+  // the controller's own notes (controller.cpp): their info is numeric (SupervisorEvent's
+  // motion_status, slack), so the adapter needs no per-note Python object
+  SUP_ROWS_UNAVAILABLE,
+  SUP_QP_FALLBACK,
+  SUP_QP_RECOVERED,
+  SUP_ENABLE_RELEASED_MOVING,
+  SUP_ORIENTATION_TOGGLED_MOVING,
+  SUP_PROTECTIVE_STOP_RESET,
   SUP_EVENT_KINDS
 };
 
@@ -48,6 +56,7 @@ enum SupervisorSignal : int { SUP_SIGNAL_Q = 1, SUP_SIGNAL_QD = 2, SUP_SIGNAL_TA
 //   out_of_range: joint (the first bad one); excessive_wrench: force [N], moment [N m]
 //   missed_samples: missed; joint_near_limit: joint, q [rad]
 //   deadline_overrun: cycle_time [s], consecutive (the deadline is the supervisor's)
+//   qp_fallback, qp_recovered: motion_status (MotionStatus of stage.hpp), slack [m/s^2]
 struct SupervisorEvent {
   double t = 0.0;         // [s]
   int kind = SUP_NOTE;    // SupervisorEventKind
@@ -63,6 +72,8 @@ struct SupervisorEvent {
   double cycle_time = 0.0;  // [s]
   double q = 0.0;           // [rad]
   double last_t = 0.0;      // [s]
+  int motion_status = 0;    // MotionStatus (stage.hpp)
+  double slack = 0.0;       // [m/s^2 or rad/s^2]
 };
 
 struct SupervisorLimits {
@@ -101,6 +112,8 @@ class Supervisor {
   int stop(double t, int cause, int note = -1);
   // an event raised by the controller itself; false if the queue was full (counted as dropped)
   bool note(double t, int kind, int note_index);
+  // a note of the controller with numeric info (qp_fallback, qp_recovered: motion_status, slack)
+  void note_motion(double t, int kind, int motion_status, double slack);
 
   // the event queue
   int pending() const { return count_; }

@@ -14,7 +14,10 @@ in its own precision).
 Events: the C++ checks write plain structs into a queue of fixed capacity (``event_capacity``,
 allocated once: the checks allocate nothing); they become :class:`~leadthrough.events.Event`
 objects when read (:meth:`pop_events`, :attr:`events`). A note's info (``note``, ``stop`` with
-info) is kept here, the note's place in the queue in C++. A full queue keeps its oldest events
+info) is kept here, the note's place in the queue in C++; the notes of the fused controller
+cycle (``src/native/controller.cpp``: qp_fallback, qp_recovered, rows_unavailable,
+enable_released_moving, orientation_toggled_moving, protective_stop_reset) have kinds of their
+own and numeric info in the C++ event (motion status, slack), made into the same info dicts here. A full queue keeps its oldest events
 and counts the others: the next read appends one ``events_dropped`` event (info ``dropped``,
 ``capacity``; dated by the first dropped event) and adds the count to :attr:`events_dropped`.
 The controller reads the events every cycle, far below the capacity.
@@ -28,11 +31,12 @@ import numpy as np
 
 from ..events import Event, EventKind
 from ..robot.native import load_native
-from .supervisor import Outcome, Supervisor, SupervisorConfig
+from .supervisor import ROWS_UNAVAILABLE_REASON, Outcome, Supervisor, SupervisorConfig
 
 EVENT_CAPACITY = 1024
 _OUTCOMES = tuple(Outcome)  # by value
 _HOLD, _STOP = 1, 2          # the event outcomes of supervisor.hpp (SupervisorEventOutcome)
+_MOTION_NAMES = ("ok", "relaxed", "braking")  # MotionStatus by value, as controller.py names it
 
 
 def _kinds():
@@ -196,7 +200,7 @@ class NativeSupervisor:
                                          capacity=core.capacity))
 
     def _event_of(self, notes, kind, outcome, t, joint, signals, note, consecutive, missed, step, force, moment,
-                  cycle_time, q, last_t) -> Event:
+                  cycle_time, q, last_t, motion_status, slack) -> Event:
         """The Python supervisor's event (the same keys in the same order, supervisor.py _event calls)."""
         if note >= 0:
             event_kind, extra = notes[note]
@@ -226,6 +230,10 @@ class NativeSupervisor:
             info = {"joint": self.joint_names[joint], "q": q}
         elif name == "deadline_overrun":
             info = {"cycle_time": cycle_time, "deadline": self.deadline, "consecutive": consecutive}
+        elif name in ("qp_fallback", "qp_recovered"):  # the fused controller's notes (controller.cpp)
+            info = {"status": _MOTION_NAMES[motion_status], "slack": slack}
+        elif name == "rows_unavailable":
+            info = {"outcome": "brake", "reason": ROWS_UNAVAILABLE_REASON}
         else:
             info = {}
         return Event.of(t, EventKind(name), **info)

@@ -53,6 +53,10 @@ from .. import _checks
 from ..events import Event, EventKind
 
 
+# the info "reason" of a rows_unavailable event (the controller's note)
+ROWS_UNAVAILABLE_REASON = "the obstacle rows could not be built at non-finite references"
+
+
 class Outcome(enum.IntEnum):
     """What the supervisor asks of the cycle (higher wins)."""
 
