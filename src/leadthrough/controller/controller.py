@@ -56,6 +56,32 @@ _AXIS_STATES = (State.TRANSLATE_X, State.TRANSLATE_Y, State.TRANSLATE_Z,
                 State.ROTATE_X, State.ROTATE_Y, State.ROTATE_Z)
 
 
+def _cycle_state(core_name: str, from_core=None, to_core=None):
+    """A state the cycle keeps between calls: the fused native cycle's (controller.cpp) when
+    the controller has one, so this module's step (the reference; with a tracer) and the native
+    one share it, else the instance's own."""
+    own = "_own_" + core_name
+
+    def get(self):
+        fused = self._fused
+        if fused is None:
+            return getattr(self, own)
+        value = getattr(fused, core_name)
+        return value if from_core is None else from_core(value)
+
+    def put(self, value):
+        fused = self._fused
+        if fused is None:
+            setattr(self, own, value)
+        else:
+            setattr(fused, core_name, value if to_core is None else to_core(value))
+
+    return property(get, put)
+
+
+_MOTIONS = (None, "translation", "rotation")  # controller.cpp AxisMotion, by value
+
+
 class LeadThroughController:
     """The sensorless lead-through controller.
 
@@ -76,6 +102,7 @@ class LeadThroughController:
     def __init__(self, model: RobotModel, config: ControllerConfig | None = None, *,
                  friction="nominal", obstacles: tuple[Obstacle, ...] = (),
                  observer_model: RobotModel | None = None, recorder=None, tracer=None):
+        self._fused = None  # the whole cycle in one native call (see _cycle_state), set below
         self.model = model
         self.config = cfg = config or ControllerConfig()
         if not isinstance(cfg, ControllerConfig):
@@ -136,6 +163,23 @@ class LeadThroughController:
         self._accel_limit = np.array([mc.task_acceleration, mc.task_angular_acceleration])
         self._rest_speed = (mc.rest_speed, mc.rest_angular_speed)
         self._deadband = (cfg.voting.force_deadband, cfg.voting.moment_deadband)
+        if cfg.backend == "native":  # every block native: step() is one call (src/native/controller.cpp)
+            from .native import fused_cycle
+            fused = fused_cycle(self)
+            if fused is not None:
+                self._fused, self.command, self._last_good = fused
+                self._fused_step = self._fused.step
+
+    # the state kept between cycles (in C++ with the fused native cycle)
+    _brake_next = _cycle_state("brake_next", None, bool)
+    _rows_failing = _cycle_state("rows_failing", None, bool)
+    _released_since_stop = _cycle_state("released_since_stop", None, bool)
+    _observer_armed = _cycle_state("observer_armed", None, bool)
+    _was_enabled = _cycle_state("was_enabled", None, bool)
+    _was_orientation = _cycle_state("was_orientation", None, bool)
+    cycle = _cycle_state("cycle", None, int)
+    _motion = _cycle_state("motion", _MOTIONS.__getitem__, _MOTIONS.index)
+    _last_motion_status = _cycle_state("last_motion_status", MotionStatus, int)
 
     # -- set-up -------------------------------------------------------------------------------
     def reset(self, q: np.ndarray, qd: np.ndarray | None = None, t: float = 0.0) -> None:
@@ -192,6 +236,13 @@ class LeadThroughController:
     # -- the cycle ----------------------------------------------------------------------------
     def step(self, m: Measurement) -> Command:
         """One control cycle; never raises for bad measurements (see the module docstring)."""
+        if self._fused is not None and self.tracer is None:  # native: the cycle below in C++
+            try:
+                self._fused_step(m.t, m.enabled, m.orientation, m.q, m.qd, m.tau)
+            except TypeError:  # not a float time and float64 vectors: checked in Python first
+                from .native import fused_step_other
+                fused_step_other(self, m)
+            return self.command
         start = _perf()
         cmd = self.command
         timing = cmd.timing

@@ -30,11 +30,15 @@ import math
 import numpy as np
 
 from ..events import Event, EventKind
+from ..guidance.state_machine import State
+from ..motion.stage import MotionStatus
 from ..robot.native import load_native
+from .command import Command, Measurement, Status
 from .supervisor import ROWS_UNAVAILABLE_REASON, Outcome, Supervisor, SupervisorConfig
 
 EVENT_CAPACITY = 1024
 _OUTCOMES = tuple(Outcome)  # by value
+_STATUSES, _MOTION_STATUSES, _STATES = tuple(Status), tuple(MotionStatus), tuple(State)
 _HOLD, _STOP = 1, 2          # the event outcomes of supervisor.hpp (SupervisorEventOutcome)
 _MOTION_NAMES = ("ok", "relaxed", "braking")  # MotionStatus by value, as controller.py names it
 
@@ -237,3 +241,95 @@ class NativeSupervisor:
         else:
             info = {}
         return Event.of(t, EventKind(name), **info)
+
+
+# -- the fused controller cycle (src/native/controller.cpp) -----------------------------------
+def _field(name: str, get, put):
+    return property(lambda self: get(getattr(self._core, name)),
+                    lambda self, value: setattr(self._core, name, put(value)))
+
+
+def _optional_index(value: int):
+    return None if value < 0 else value
+
+
+def _index_or_none(value) -> int:
+    return -1 if value is None else int(value)
+
+
+class NativeCommand(Command):
+    """The :class:`Command` of the fused native cycle: q_ref, qd_ref, u and the TCP pose are
+    the blocks' buffers (as for every back end), wrench [N, N m] and timing [s] views of the
+    C++ controller's; the scalar fields read (and write) the C++ command when they are read,
+    so a cycle sets none of them in Python."""
+
+    def __init__(self, core, q_ref, qd_ref, u, tcp_position, tcp_rotation):
+        self._core = core
+        self.q_ref, self.qd_ref, self.u = q_ref, qd_ref, u
+        self.tcp_position, self.tcp_rotation = tcp_position, tcp_rotation
+        self.wrench = core.view("wrench")
+        self.timing = core.view("timing")
+
+    status = _field("status", _STATUSES.__getitem__, int)
+    motion_status = _field("motion_status", _MOTION_STATUSES.__getitem__, int)
+    safety = _field("safety", _OUTCOMES.__getitem__, int)
+    protective_stop = _field("protective_stop", bool, bool)
+    state = _field("state", _STATES.__getitem__, int)
+    majority = _field("majority", _optional_index, _index_or_none)
+    axis = _field("axis", _optional_index, _index_or_none)
+    at_rest = _field("at_rest_flag", bool, bool)
+    slack = _field("slack", float, float)
+    min_distance = _field("min_distance", float, float)
+    cycle_time = _field("cycle_time", float, float)
+
+
+class NativeMeasurement(Measurement):
+    """The controller's last good sample kept by the fused native cycle: q [rad], qd [rad/s],
+    tau [N m] are views of the C++ buffers (written in place), t [s] and the flags read and
+    write the C++ fields."""
+
+    def __init__(self, core):
+        self._core = core
+        self.q, self.qd, self.tau = core.view("q"), core.view("qd"), core.view("tau")
+
+    t = _field("good_t", float, float)
+    enabled = _field("good_enabled", bool, bool)
+    orientation = _field("good_orientation", bool, bool)
+
+
+def fused_cycle(controller):
+    """The C++ controller over ``controller``'s native blocks (the adapters own them and the
+    controller keeps the adapters), its NativeCommand and its last good sample; None when a
+    block is not native (a motion stage without its one-call core: a recorder or another QP
+    backend)."""
+    stage = controller.motion._native
+    if stage is None:
+        return None
+    cfg, mc = controller.config, controller.config.motion
+    pair = lambda a, b: np.array([a, b], dtype=float)  # noqa: E731
+    core = load_native().Controller(
+        controller.observer._core, controller.voting._core, controller.fsm._core, controller.translation._core,
+        controller.rotation._core, controller.plain._core, controller.task._core, stage._core,
+        controller.supervisor._core, np.ascontiguousarray(controller.motion.qd_max, dtype=float),
+        float(controller.dt), bool(cfg.accurate), np.ascontiguousarray(controller._twist_limit, dtype=float),
+        np.ascontiguousarray(controller._accel_limit, dtype=float), pair(mc.rest_speed, mc.rest_angular_speed),
+        pair(cfg.voting.force_deadband, cfg.voting.moment_deadband))
+    kin, refs = controller.kin, controller.references
+    command = NativeCommand(core, refs.q, refs.qd, refs.u, kin.position, kin.rotation)
+    return core, command, NativeMeasurement(core)
+
+
+def fused_step_other(controller, m) -> None:
+    """The fused cycle for a sample that is not a float time, two flags and three float64
+    vectors of n entries: type-checked here as NativeSupervisor does it (malformed, or
+    converted), then one native call."""
+    core, t = controller._fused, m.t
+    q, qd, tau = m.q, m.qd, m.tau
+    if controller.supervisor._well_formed(t, q, qd, tau):
+        f = np.ascontiguousarray
+        core.step(float(t), bool(m.enabled), bool(m.orientation), f(q, dtype=float), f(qd, dtype=float),
+                  f(tau, dtype=float))
+        return
+    t_check = t if isinstance(t, (int, float)) and not isinstance(t, bool) else math.nan
+    finite = math.isfinite(t)  # a time that is no number raises here, as in the Python step
+    core.step_malformed(float(t_check), float(t) if finite else math.nan)
