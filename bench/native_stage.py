@@ -21,8 +21,12 @@ C++ in the same order and stay identical.
 
 Then, with ``--controller-cycles``, the whole ``LeadThroughController.step`` per back end
 (``bench/cycle.py``'s loop; the native back end's stage is the single call): ``python``,
-``native, Python supervisor`` (the native back end with the Python Supervisor swapped in) and
-``native`` (its supervisor in C++, controller/native.py), each run ``--repeats`` times in turn;
+``native, Python supervisor`` (the native back end with the Python Supervisor swapped in),
+``native glue`` (controller.py's step calling the native blocks one by one) and ``native``
+(the whole cycle in one native call, src/native/controller.cpp), each run ``--repeats`` times
+in turn;
+``median_us``, ``p99_us``, ``max_us``: the command's cycle_time (measured inside step, in C++
+for the fused cycle); ``call_*``: step() timed by its caller (the Python call included);
 ``front_median_us``, ``front_p99_us``: the cycle's first block (the measurement check, the
 observer, the wrench check).
 And the supervisor alone: check_measurement + check_wrench + check_cycle per cycle [us], Python
@@ -123,14 +127,20 @@ def _python_supervisor(controller) -> None:
     from leadthrough.controller.supervisor import Supervisor
 
     controller.supervisor = Supervisor(controller.model, controller.dt, controller.config.supervisor)
+    controller._fused = None  # the fused cycle points at the native supervisor: controller.py's step
+
+
+def _glue(controller) -> None:
+    controller._fused = None  # before reset: controller.py's step over the native blocks
 
 
 CONTROLLER_VARIANTS = {"python": ("python", None), "native, Python supervisor": ("native", _python_supervisor),
-                       "native": ("native", None)}
+                       "native glue": ("native", _glue), "native": ("native", None)}
 
 
 def _stats(t: np.ndarray) -> dict:
-    return {"median_us": round(float(np.median(t)) * 1e6, 1), "p99_us": round(float(np.percentile(t, 99)) * 1e6, 1)}
+    return {"median_us": round(float(np.median(t)) * 1e6, 1), "p99_us": round(float(np.percentile(t, 99)) * 1e6, 1),
+            "max_us": round(float(np.max(t)) * 1e6, 1)}
 
 
 def controller_cycles(cycles: int, repeats: int = 2) -> dict:
@@ -139,17 +149,21 @@ def controller_cycles(cycles: int, repeats: int = 2) -> dict:
     from bench import cycle
 
     times = {name: [] for name in CONTROLLER_VARIANTS}
+    calls = {name: [] for name in CONTROLLER_VARIANTS}
     front = {name: [] for name in CONTROLLER_VARIANTS}
     for _ in range(repeats):
         for name, (backend, instrument) in CONTROLLER_VARIANTS.items():
             run_ = cycle.run(cycles, backend=backend, instrument=instrument)
             times[name].append(run_.cycle_time)
+            calls[name].append(run_.call_time)
             front[name].append(run_.block_time[:, 0])
     out = {}
     for name in CONTROLLER_VARIANTS:
         t = np.concatenate(times[name])
         f = _stats(np.concatenate(front[name]))
-        out[name] = {"cycles": int(t.size), **_stats(t), "front_median_us": f["median_us"], "front_p99_us": f["p99_us"]}
+        c = _stats(np.concatenate(calls[name]))  # step() timed by the caller (Python overhead included)
+        out[name] = {"cycles": int(t.size), **_stats(t), "front_median_us": f["median_us"], "front_p99_us": f["p99_us"],
+                     "call_median_us": c["median_us"], "call_p99_us": c["p99_us"], "call_max_us": c["max_us"]}
     return out
 
 

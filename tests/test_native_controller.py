@@ -95,3 +95,173 @@ def test_fused_cycle_matches_python_and_native_blocks(panda, name):
     python = _run(_controller(panda, scenario, "python"), panda, scenario, golden)
     _assert_same(glued, fused, tol=0.0 if name != "exp4" else 1e-12)
     _assert_same(python, fused)
+
+
+# -- a session that raises every controller event ---------------------------------------------
+SESSION = {
+    "name": "every_event", "duration": 5.0, "controller": {"friction": "nominal"},
+    "operator": [
+        {"from": 0.2, "to": 0.9, "force": [-16.0, 3.0, 2.0]},
+        {"from": 0.9, "to": 1.0, "force": [-16.0, 3.0, 2.0], "orientation": True},   # toggled moving
+        {"from": 1.0, "to": 1.6, "force": [3.0, 16.0, -2.0]},
+        {"from": 1.6, "to": 1.8, "enabled": False},                                  # released moving
+        {"from": 1.8, "to": 2.2, "force": [3.0, 16.0, -2.0]},
+        {"from": 2.2, "to": 2.3, "force": [140.0, 0.0, 0.0]},                        # protective stop
+        {"from": 2.3, "to": 2.8, "enabled": False},                                  # released ...
+        {"from": 2.8, "to": 3.6, "force": [2.0, -3.0, 16.0]},                        # ... pressed: reset
+        {"from": 3.6, "to": 4.4, "torque": [1.0, 0.3, -0.3], "orientation": True},
+    ],
+    "faults": [{"at": 0.6, "kind": "nan", "signal": "q", "joint": 1, "cycles": 2},
+               {"at": 1.7, "kind": "drop", "cycles": 4}, {"at": 1.9, "kind": "overrun", "cycles": 6, "magnitude": 0.02},
+               {"at": 3.1, "kind": "stale", "cycles": 3}],
+}
+
+
+def _record(scenario):
+    """The session closed loop with the Python back end; its measurement stream."""
+    import dataclasses
+    from leadthrough.scenario.runner import build_session
+    python = ControllerConfig(**{**scenario.controller.__dict__, "backend": "python"})
+    session = build_session(dataclasses.replace(scenario, controller=python), friction="nominal")
+    tracer = BlockTracer(session.model.n)
+    session.controller.tracer = tracer
+    session.loop().run(int(round(scenario.duration * scenario.controller.rate_hz)))
+    return session.model, tracer.arrays()
+
+
+# cycle -> what is done to the controller before its step (the same to either back end)
+def _inject(ctrl, k: int, m: Measurement) -> None:
+    from leadthrough.motion.stage import MotionStatus
+    if k in (470, 1040):
+        ctrl.references.q[0] = np.nan                    # non-finite references: rows, stop
+    elif k == 480:
+        ctrl._last_motion_status = MotionStatus.BRAKING  # the next cycle "recovers"
+    elif k in (520, 1060):
+        ctrl.reset_protective_stop(m.t)                  # the public reset (at rest or refused)
+    elif k == 560:
+        m.q = list(m.q)                                  # malformed
+    elif k == 561:
+        m.qd = np.zeros(len(m.q), dtype=int)             # well formed, converted
+    elif k == 562:
+        m.t = True                                       # malformed time
+
+
+def _replay(model, scenario, stream, backend, reset_at=900, **changes):
+    """The recorded stream into a new controller of ``backend`` with exp3's obstacles (so the
+    rows exist), with the injections; per cycle the command and the cycle state, and the events."""
+    cfg = ControllerConfig(**{**scenario.controller.__dict__, "backend": backend, **changes})
+    ctrl = LeadThroughController(model, cfg, obstacles=scenario_of("exp3").obstacles, friction="nominal")
+    q0 = initial_pose(scenario, model)
+    ctrl.reset(q0, t=float(stream["measurement.t"][0]))
+    rows, events = [], []
+    for k in range(len(stream["measurement.t"])):
+        m = Measurement(t=float(stream["measurement.t"][k]), q=stream["measurement.q"][k].copy(),
+                        qd=stream["measurement.qd"][k].copy(), tau=stream["measurement.tau"][k].copy(),
+                        enabled=bool(stream["measurement.enabled"][k]),
+                        orientation=bool(stream["measurement.orientation"][k]))
+        _inject(ctrl, k, m)
+        cmd = ctrl.step(m)
+        ctrl.account_compute_time(float(stream["measurement.t"][k]), float(stream["measurement.compute_time"][k]))
+        rows.append(dict(status=cmd.status, motion_status=cmd.motion_status, safety=cmd.safety,
+                         protective_stop=cmd.protective_stop, state=cmd.state, axis=cmd.axis, majority=cmd.majority,
+                         at_rest=cmd.at_rest, slack=cmd.slack, q_ref=cmd.q_ref.copy(), qd_ref=cmd.qd_ref.copy(),
+                         wrench=cmd.wrench.copy(), cycle=ctrl.cycle, motion=ctrl._motion,
+                         brake_next=ctrl._brake_next, armed=ctrl._observer_armed,
+                         released=ctrl._released_since_stop))
+        events += [(e.t, str(e.kind), dict(e.info)) for e in ctrl.pop_events()]
+        if k == reset_at:
+            ctrl.reset(q0, t=float(stream["measurement.t"][k]))
+    return rows, events
+
+
+@pytest.fixture(scope="module")
+def session_stream():
+    from leadthrough.scenario.schema import scenario_from_dict
+    scenario = scenario_from_dict(SESSION)
+    model, stream = _record(scenario)
+    return model, scenario, stream
+
+
+EVERY_EVENT = {"state", "qp_recovered", "rows_unavailable", "references_non_finite", "enable_released_moving",
+               "orientation_toggled_moving", "protective_stop_reset", "excessive_wrench", "deadline_overrun",
+               "missed_samples", "malformed", "non_finite"}
+
+
+@pytest.mark.parametrize("accurate", [True, False], ids=["accurate", "plain"])
+def test_every_event_matches_python(session_stream, accurate):
+    """Every event the controller raises itself (notes, stops, resets, state changes), faults
+    and injected states: the fused cycle and the Python back end agree."""
+    model, scenario, stream = session_stream
+    python = _replay(model, scenario, stream, "python", accurate=accurate)
+    fused = _replay(model, scenario, stream, "native", accurate=accurate)
+    kinds = {kind for _, kind, _ in python[1]}
+    needed = EVERY_EVENT - ({"orientation_toggled_moving", "enable_released_moving"} if not accurate else set())
+    assert needed <= kinds, needed - kinds
+    _assert_same(python, fused)
+
+
+def test_the_python_step_and_the_fused_one_share_the_state(panda):
+    """A tracer attached mid-session switches the native controller to controller.py's step
+    over the same blocks and state: the session goes on as if fused throughout."""
+    golden, _ = load_trace(GOLDEN / "faults.npz")
+    scenario = scenario_of("faults")
+    fused = _run(_controller(panda, scenario, "native"), panda, scenario, golden)
+    mixed = _run(_controller(panda, scenario, "native"), panda, scenario, golden, attach_tracer_at=250)
+    _assert_same(fused, mixed, tol=1e-12)
+
+
+def test_fused_cycles_allocate_nothing(session_stream):
+    """Thousands of fused cycles with every event, fallbacks, stops, resets, the public reset
+    and malformed samples: no heap allocation inside the native calls (the counter sees the
+    test hook's)."""
+    native.reset_allocations_counted()
+    native._allocate_while_counting(2)
+    assert native.allocations_counted() >= 4
+    model, scenario, stream = session_stream
+    native.reset_allocations_counted()
+    for accurate in (True, False):
+        _, events = _replay(model, scenario, stream, "native", accurate=accurate)
+        assert {"qp_fallback", "protective_stop_reset", "rows_unavailable"} <= {kind for _, kind, _ in events}
+    assert native.allocations_counted() == 0
+
+
+def test_one_native_call_per_cycle(panda):
+    """sys.setprofile sees nothing run inside step() but step itself: no Python function and
+    no builtin. nanobind's functions are not builtin functions (the profiler reports no event
+    for them), so a second cycle wraps the native entry point in a Python function to count its
+    calls: exactly one per step, and nothing else."""
+    ctrl = LeadThroughController(panda, ControllerConfig(backend="native"))
+    ctrl.reset(panda.home)
+    m = Measurement.zeros(panda.n)
+    m.q[:] = panda.home
+    m.tau[:] = panda.gravity(panda.home)
+    for k in range(5):
+        m.t = 0.004 * (k + 1)
+        ctrl.step(m)
+
+    def profiled_step():
+        seen = []
+
+        def profile(frame, event, arg):
+            seen.append((event, frame.f_code.co_name))
+
+        m.t += 0.004
+        cycle = ctrl.cycle
+        sys.setprofile(profile)
+        try:
+            cmd = ctrl.step(m)
+        finally:
+            sys.setprofile(None)
+        assert ctrl.cycle == cycle + 1 and cmd is ctrl.command
+        assert seen[-1] == ("c_call", "profiled_step")  # sys.setprofile(None)
+        return seen[:-1]
+
+    assert profiled_step() == [("call", "step"), ("return", "step")]
+    native_step = ctrl._fused_step
+
+    def native_entry(*args):
+        return native_step(*args)
+
+    ctrl._fused_step = native_entry
+    assert profiled_step() == [("call", "step"), ("call", "native_entry"), ("return", "native_entry"),
+                               ("return", "step")]

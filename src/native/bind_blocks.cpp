@@ -75,6 +75,7 @@ void bind_blocks(nb::module_& m) {
              CountingScope scope;
              a.overwrite_from_position(pp, vv);
            })
+      .def_ro("axis", &TranslationAdmittance::axis)  // -1 before start()
       .def_prop_ro("filter", [](TranslationAdmittance& a) -> AdmittanceFilter& { return a.filter; },
                    nb::rv_policy::reference_internal)
       .def("view", [](nb::handle h, const std::string& name) {
@@ -87,6 +88,7 @@ void bind_blocks(nb::module_& m) {
   nb::class_<RotationAdmittance>(m, "RotationAdmittance")
       .def(nb::init<double, double, double>(), "inertia"_a, "damping"_a, "dt"_a)
       .def("start", [](RotationAdmittance& a, const In& R0, int axis) { a.start(entries(R0, 9, "R0"), axis); })
+      .def_ro("axis", &RotationAdmittance::axis)  // -1 before start()
       .def("update", [](RotationAdmittance& a, double mu) {
              CountingScope scope;
              a.update(mu);

@@ -46,7 +46,8 @@ class ControllerConfig:
         backend: "native" (default: the compiled core, src/native/, for every block of
             step(): observer, voting, state machine, admittance, task, kinematics, joint
             bounds, obstacle rows, the QPs with DAQP's C code, references, the supervisor's
-            sample check; the controller's glue stays Python) or "python" (the readable
+            sample check, and the controller's own cycle: one native call per step,
+            src/native/controller.cpp) or "python" (the readable
             specification, which the golden traces were recorded with). Both take the same
             validated configs and give the same results (tests/test_native_*.py;
             docs/decisions.md "Native core" for the tolerances and "Native by default").

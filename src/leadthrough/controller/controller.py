@@ -26,6 +26,15 @@ force and moment deadbands apply to the wrench's norms, so a resting arm does no
 
 Deadlines: the controller cannot know whether its host's clock is the robot's, so the loop
 that runs it reports the compute time of each cycle with :meth:`account_compute_time`.
+
+Native back end: when every block is native (``backend = "native"``, DAQP, no recorder) and
+no tracer is attached, ``step`` is one call of ``src/native/controller.cpp``, which mirrors
+this module's ``step`` method by method (same names, same order) over the same C++ blocks;
+the Command's arrays are the blocks' buffers and its scalars are read from C++ when read
+(``controller/native.py``, NativeCommand). The state kept between cycles (``_brake_next``,
+``_motion``, ``cycle``, ...) then lives in C++ and the attributes below read and write it, so
+this module's ``step`` (the specification; used with a tracer) and the native one can take
+turns on one controller (tests/test_native_controller.py).
 """
 
 from __future__ import annotations

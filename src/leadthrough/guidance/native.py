@@ -111,15 +111,15 @@ class NativeTranslationAdmittance:
         self.filter = core.filter
         self.p_ref = _checks.readonly_view(core.view("p_ref"))
         self.v_ref = _checks.readonly_view(core.view("v_ref"))
-        self.axis: int | None = None
 
+    # the axis [0..2] the C++ filter was started on (also by the fused controller cycle), None before
+    axis = property(lambda self: None if self._core.axis < 0 else self._core.axis)
     sigma = property(lambda self: self.filter.sigma)
     sigma_dot = property(lambda self: self.filter.sigma_dot)
     sigma_ddot = property(lambda self: self.filter.sigma_ddot)
 
     def start(self, p0: np.ndarray, axis: int) -> None:
-        self.axis = _axis_index(axis)
-        self._core.start(_floats(p0), self.axis)
+        self._core.start(_floats(p0), _axis_index(axis))
 
     def update(self, mu_prj: float) -> np.ndarray:
         if self.axis is None:
@@ -145,15 +145,14 @@ class NativeRotationAdmittance:
         self.filter = core.filter
         self.R_ref = _checks.readonly_view(core.view("R_ref"))
         self.omega_ref = _checks.readonly_view(core.view("omega_ref"))
-        self.axis: int | None = None
 
+    axis = property(lambda self: None if self._core.axis < 0 else self._core.axis)  # None before start()
     theta = property(lambda self: self.filter.sigma)
     theta_dot = property(lambda self: self.filter.sigma_dot)
     theta_ddot = property(lambda self: self.filter.sigma_ddot)
 
     def start(self, R0: np.ndarray, axis: int) -> None:
-        self.axis = _axis_index(axis)
-        self._core.start(_floats(R0), self.axis)
+        self._core.start(_floats(R0), _axis_index(axis))
 
     def update(self, mu_prj: float) -> np.ndarray:
         if self.axis is None:
