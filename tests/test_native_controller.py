@@ -112,7 +112,7 @@ SESSION = {
         {"from": 3.6, "to": 4.4, "torque": [1.0, 0.3, -0.3], "orientation": True},
     ],
     "faults": [{"at": 0.6, "kind": "nan", "signal": "q", "joint": 1, "cycles": 2},
-               {"at": 1.7, "kind": "drop", "cycles": 4}, {"at": 1.9, "kind": "overrun", "cycles": 6, "magnitude": 0.02},
+               {"at": 1.7, "kind": "drop", "cycles": 4}, {"at": 1.3, "kind": "overrun", "cycles": 6, "magnitude": 0.02},
                {"at": 3.1, "kind": "stale", "cycles": 3}],
 }
 
