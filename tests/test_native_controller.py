@@ -78,10 +78,22 @@ def _assert_same(a, b, tol=TOL):
             assert y[key] == (pytest.approx(value, abs=tol, rel=tol) if isinstance(value, float) else value), key
 
 
-def test_the_native_controller_is_fused(panda):
+def test_the_native_controller_is_fused(panda, tmp_path):
+    """Fused with every block native; a recorder (the stage is then not one call) keeps
+    controller.py's step over the native blocks, which still runs."""
+    from leadthrough.io.qp_recording import QPRecorder
     ctrl = LeadThroughController(panda, ControllerConfig(backend="native"))
     assert ctrl._fused is not None and isinstance(ctrl.command, NativeCommand)
     assert LeadThroughController(panda, ControllerConfig(backend="python"))._fused is None
+    glued = LeadThroughController(panda, ControllerConfig(backend="native"), recorder=QPRecorder(tmp_path / "qps.npz"))
+    assert glued._fused is None and not isinstance(glued.command, NativeCommand)
+    glued.reset(panda.home)
+    m = Measurement(t=0.004, q=np.array(panda.home, dtype=float), qd=np.zeros(panda.n),
+                    tau=panda.gravity(panda.home), enabled=True)
+    for k in range(3):
+        m.t = 0.004 * (k + 1)
+        glued.step(m)
+    assert glued.cycle == 3 and glued._brake_next is False
 
 
 @pytest.mark.parametrize("name", sorted(set(CASES) - {"exp3_convex"}))
