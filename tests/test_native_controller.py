@@ -277,3 +277,17 @@ def test_one_native_call_per_cycle(panda):
     ctrl._fused_step = native_entry
     assert profiled_step() == [("call", "step"), ("call", "native_entry"), ("return", "native_entry"),
                                ("return", "step")]
+
+
+@pytest.mark.parametrize("seed", [1501, 1504, 1506])
+def test_campaign_runs_fused_equal_glued(seed):
+    """Randomized safety-campaign runs (obstacles, faults, pushes): the fused cycle and the
+    native blocks glued by controller.py, the same C++ in the same order, give the same
+    commands and events (to rounding: 1e-12)."""
+    from leadthrough.apps.campaign import random_scenario
+    from leadthrough.scenario.schema import scenario_from_dict
+    scenario = scenario_from_dict(random_scenario(seed))
+    model, stream = _record(scenario)
+    fused = _run(_controller(model, scenario, "native"), model, scenario, stream)
+    glued = _run(_controller(model, scenario, "native", tracer=BlockTracer(model.n)), model, scenario, stream)
+    _assert_same(glued, fused, tol=1e-12)
