@@ -20,9 +20,10 @@ class Fault:
     """An injected fault (contract addition): from ``at`` [s], for ``cycles`` control cycles.
 
     kind: "nan" (the signal's joint reads NaN), "stale" (the sample repeats, time included),
-    "drop" (no sample reaches the controller; the servo holds its last position), "spike"
-    (``magnitude`` added to the signal's joint), "jump" (``magnitude`` [rad] added to q: a
-    step no robot makes), "overrun" (the cycle's compute takes ``magnitude`` [s] longer).
+    "drop" (no sample reaches the controller; the robot brakes its last reference to rest
+    along its path, SimRobot._hold), "spike" (``magnitude`` added to the signal's joint),
+    "jump" (``magnitude`` [rad] added to q: a step no robot makes), "overrun" (the cycle's
+    compute takes ``magnitude`` [s] longer).
     joint: 1-based joint number (1 = the first joint of the robot).
     """
 

@@ -9,8 +9,9 @@ Per control period of ``1 / rate_hz``:
 * ``write(command)`` hands the references to the servo as the quadratic hold of eqs. (28),
   (29) from the step's start, and runs the ``plant.rate_hz / rate_hz`` physics steps of the
   period, applying the operator's push at each (a hand's pull follows the TCP position of
-  the control cycle), counting contacts. ``write(None)`` (no command): the servo holds the
-  last commanded position.
+  the control cycle), counting contacts. ``write(None)`` (no command): the drive's
+  interpolator brakes the last commanded reference to rest along its path (see
+  :meth:`SimRobot._hold`).
 
 The controller never sees the truth; observers (the run log, metrics) do.
 """
@@ -73,6 +74,10 @@ class SimRobot(RobotInterface):
         self._k = 0
         self._tcp = np.zeros(3)
         self._q_hold = self.q0.copy()
+        self._qd_hold = np.zeros(n)  # [rad/s] the reference velocity where the last command ended
+        self._qdd_max = np.asarray(model.qdd_max, dtype=float)
+        self._q_min = np.asarray(model.q_min, dtype=float)
+        self._q_max = np.asarray(model.q_max, dtype=float)
         self._q_start = np.zeros(n)
         self._qd_start = np.zeros(n)
         self._zero = np.zeros(n)
@@ -134,6 +139,7 @@ class SimRobot(RobotInterface):
         self._counts_at_start = self._warning_counts.tobytes()
         self._k = 0
         self._q_hold[:] = self.q0
+        self._qd_hold[:] = 0.0
         first = Measurement.zeros(self.n)
         first.t = self.plant.time
         first.q[:] = self.q0
@@ -167,8 +173,8 @@ class SimRobot(RobotInterface):
 
     def write(self, command: Command | None) -> None:
         plant, hand = self.plant, self.hand
-        if command is None:  # no command this cycle: the servo holds the last commanded position
-            plant.set_reference(self._q_hold, self._zero)
+        if command is None:  # no command this cycle: brake the last reference along its path
+            self._hold()
         else:
             # the step's start, from the command by eqs. (28), (29) (it is not the previous
             # command after the controller restarted its references from the measurement)
@@ -181,6 +187,7 @@ class SimRobot(RobotInterface):
             np.subtract(command.q_ref, q_start, out=q_start)
             plant.set_reference(q_start, qd_start, command.u)
             self._q_hold[:] = command.q_ref
+            self._qd_hold[:] = command.qd_ref
         contacts = 0
         t_start = plant.time
         last = self.substeps - 1
@@ -195,6 +202,36 @@ class SimRobot(RobotInterface):
         self.truth.contacts = contacts
         if self.fault is None:
             self._check_stability(t_start)
+
+    def _hold(self) -> None:
+        """A period without a command: the reference (q_hold [rad], qd_hold [rad/s], where the
+        last command left it) slows down with every joint at the same rate, qdd = -k qd_hold,
+        k [1/s] the largest at which no joint exceeds its acceleration limit (raised if a joint
+        would otherwise pass its position limit; at most 1 / period: at rest within it), and
+        the servo follows that quadratic hold. A drive's setpoint interpolator brakes within
+        the axes' acceleration limits and synchronously, as a path-maintaining stop does
+        (IEC 60204-1 stop category 1/2, "stop on path"), so the tool keeps to the path it was
+        commanded on. Holding the last position at zero velocity instead (what this did
+        before) asked the servos for a stop at their own bandwidth, far past any joint's
+        acceleration limit and different in every joint: four dropped samples at 0.19 m/s
+        took the Panda's tool 0.55 mm off its axis (campaign seed 1081)."""
+        q, qd, model = self._q_hold, self._qd_hold, self.model
+        speed = np.abs(qd)
+        if not speed.any():
+            self.plant.set_reference(q, self._zero)
+            return
+        with np.errstate(divide="ignore", invalid="ignore"):
+            k = float(np.min(self._qdd_max / speed))  # inf for joints at rest
+            room = np.where(qd > 0.0, self._q_max - q, q - self._q_min)
+            need = speed / (2.0 * np.maximum(room, 1e-12))  # stop within the position limit
+        k = max(k, float(np.max(need)))
+        k = min(k, 1.0 / self.period)
+        qdd = self._tmp
+        np.multiply(qd, -k, out=qdd)
+        self.plant.set_reference(q, qd, qdd)
+        # where the hold is at the end of the period, for the next one
+        q += self.period * (qd + 0.5 * self.period * qdd)
+        qd += self.period * qdd
 
     def _check_stability(self, t_start: float) -> None:
         """Set ``fault`` if the last period's simulation went wrong (module docstring)."""
