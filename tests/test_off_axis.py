@@ -9,7 +9,12 @@ Two causes, each with a test that fails without its fix:
 * the axis speed cap let each joint brake as hard as its own acceleration limit allowed, when
   the axis itself could brake only as hard as its slowest joint: the TALOS arm's wrist near its
   limit needed a deceleration its shoulder (2 rad/s^2) could not follow, and the relaxed QP took
-  the commanded tool 2.2 mm off its axis over 77 cycles (seed 1074).
+  the commanded tool 2.2 mm off its axis over 77 cycles (seed 1074);
+* the cap's stopping speed sqrt(2 a room) ignored the discrete step: a joint following it arrived
+  where the joint bounds (26c) forced full braking, and the relaxed QP took the tool 0.2 mm off
+  its axis (seeds 1017 panda: 20 cycles, 1023 z1: 22);
+* a dropped sample held the last position at zero velocity, a stop at each servo's bandwidth
+  (seed 1081 panda: 0.55 mm); the simulated drive now brakes the reference along its path.
 """
 
 from __future__ import annotations
@@ -25,6 +30,8 @@ from leadthrough.motion.task_target import TaskTarget
 from leadthrough.scenario.runner import run_scenario
 from leadthrough.scenario.schema import scenario_from_dict
 
+DT = 0.004  # [s] the control period of _cap
+
 # campaign seeds (robots: every bundled arm, seed % 8) whose true tool left its axis by
 # 0.11-0.16 mm with the old servo, their commanded tool staying on it
 # (1028 ur3: 44 cycles then, 20 still: its lag is smaller, not gone)
@@ -38,6 +45,21 @@ def test_the_true_tool_stays_on_its_axis_while_an_axis_motion_slows(seed):
     result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
     assert result.metrics["status"] == "ok"
     assert result.metrics["off_axis_cycles"] == 0
+
+
+# seeds whose tool left its axis through the cap's continuous braking curve (1017, 1023) or a
+# dropped sample's zero-velocity hold (1081)
+STOP_SEEDS = {1017: "panda", 1023: "z1", 1081: "panda"}
+
+
+@pytest.mark.parametrize("seed", sorted(STOP_SEEDS), ids=lambda s: f"{s}-{STOP_SEEDS[s]}")
+def test_an_axis_motion_that_must_stop_stops_on_its_axis(seed):
+    robot = robot_for(seed, default_robots())
+    assert robot == STOP_SEEDS[seed]
+    result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
+    assert result.metrics["status"] == "ok"
+    assert result.metrics["off_axis_cycles"] == 0
+    assert result.metrics["collisions"] == 0 and result.metrics["joint_limit_violations"] == 0
 
 
 def _cap(cls, qdd_max, q, q_max, deceleration):
@@ -57,14 +79,44 @@ def test_the_axis_brakes_only_as_hard_as_its_slowest_joint_can_follow(backend):
     q, q_max, room = [0.0, 0.0], [10.0, 0.05], 0.05  # joint 2 heads for its limit, 0.05 rad away
     deceleration = 1.25  # [m/s^2] the most the cap may ask the axis to brake
     # joint 1 may use half of its 2 rad/s^2: the axis (|w_1| = 1) brakes at 1 m/s^2, not 1.25,
-    # so joint 2 slows at |w_2| 1 m/s^2 = 1 rad/s^2 and stops in its room from sqrt(2 1 0.05)
+    # so joint 2 slows at |w_2| 1 m/s^2 = 1 rad/s^2 and stops in its room, less twice (26c)'s
+    # worst-case step dt^2/2 qdd_max, from v with v^2 / 2 + dt v = that room
     # (rel 1e-8: the cap regularises J J^T by 1e-10)
     axis = min(deceleration, AXIS_SPEED_SHARE * 2.0 / 1.0)
     assert axis == 1.0
-    assert _cap(cls, [2.0, 15.0], q, q_max, deceleration) == pytest.approx(math.sqrt(2.0 * axis * room), rel=1e-8)
+    assert _cap(cls, [2.0, 15.0], q, q_max, deceleration) == pytest.approx(
+        _stopping_speed(axis, room - DT * DT * 15.0), rel=1e-8)
     # with joint 1 as quick as joint 2 the axis brakes at the deceleration asked
     assert _cap(cls, [15.0, 15.0], q, q_max, deceleration) == pytest.approx(
-        math.sqrt(2.0 * deceleration * room), rel=1e-8)
+        _stopping_speed(deceleration, room - DT * DT * 15.0), rel=1e-8)
+
+
+def _stopping_speed(a, room):
+    """[rad/s] the v with v^2 / (2 a) + dt v = room: braking at a [rad/s^2] after one more step."""
+    return math.sqrt(a * a * DT * DT + 2.0 * a * room) - a * DT
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_a_joint_that_follows_the_cap_keeps_its_braking_room(backend):
+    """Seeds 1017 (Panda joint 4) and 1023 (z1 joint 4): the continuous sqrt(2 a room) let a
+    joint arrive where the joint bounds (26c) demanded full braking in one step. A joint moving
+    at the cap and braking at its share from there never needs (26c)'s braking bound."""
+    cls = AxisSpeedCap
+    if backend == "native":
+        from leadthrough.motion.native import NativeAxisSpeedCap as cls
+    from leadthrough.motion.joint_bounds import JointAccelerationBounds
+
+    qdd_max, q_max, deceleration = [15.0, 15.0], [10.0, 0.002], 1.25
+    bounds = JointAccelerationBounds([-10.0, -10.0], q_max, [5.0, 5.0], qdd_max, DT, position_margin=0.0)
+    q, v = 0.0, math.inf
+    for _ in range(400):  # joint 2 runs at the cap until it is at rest
+        v = min(v, _cap(cls, qdd_max, [q, q], q_max, deceleration))
+        lo, hi = bounds.update(np.array([q, q]), np.array([v, v]))
+        assert hi[1] > 0.0 or v == 0.0  # (26c) still lets it go on (no forced braking)
+        v_next = max(0.0, v - deceleration * DT)
+        q += DT * 0.5 * (v + v_next)
+        v = v_next
+    assert q < q_max[1]
 
 
 def test_a_shoulder_slower_than_its_wrist_stops_the_axis_on_its_axis():

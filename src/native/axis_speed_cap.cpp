@@ -29,7 +29,7 @@ AxisSpeedCap::AxisSpeedCap(int n_, const double* q_min_, const double* q_max_, c
   q_max = Eigen::Map<const Eigen::VectorXd>(q_max_, n);
   qd_share_ = AXIS_SPEED_SHARE * Eigen::Map<const Eigen::VectorXd>(qd_max, n);
   qdd_share_ = AXIS_SPEED_SHARE * Eigen::Map<const Eigen::VectorXd>(qdd_max, n);
-  step_margin_ = (0.5 * dt * dt) * Eigen::Map<const Eigen::VectorXd>(qdd_max, n);   // [rad] (26c)'s worst-case step
+  step_margin_ = (dt * dt) * Eigen::Map<const Eigen::VectorXd>(qdd_max, n);   // [rad] twice (26c)'s worst-case step
   for (Eigen::VectorXd* v : {&w_, &last_w_, &dw_, &absw_, &cap_, &room_, &decel_, &rhs_, &x_, &w_held_, &c_})
     v->setZero(n);
   JJt_.setZero();
@@ -100,8 +100,8 @@ double AxisSpeedCap::joint_cap(const Eigen::VectorXd& w, const double* q, double
       const bool heading_up = (w[i] > 0.0) == (direction > 0.0);
       double room = heading_up ? q_max[i] - q[i] : q[i] - q_min[i];
       room = np_max(room, 0.0);
-      // v^2 + 2 a_i dt v = 2 a_i (room - dt^2/2 qdd_max): the discrete braking distance, one
-      // step of travel and (26c)'s worst-case step (axis_speed_cap.py: _joint_cap)
+      // v^2 + 2 a_i dt v = 2 a_i (room - dt^2 qdd_max): the discrete braking distance, one
+      // step of travel and twice (26c)'s worst-case step (axis_speed_cap.py: _joint_cap)
       room -= step_margin_[i];
       room = np_max(room, 0.0);
       double decel = absw * axis;

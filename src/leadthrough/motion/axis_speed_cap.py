@@ -21,10 +21,10 @@ class AxisSpeedCap:
 
     - velocity: |w_i| sd <= share qd_max_i, and <= the speed from which joint i still stops
       before the limit it is heading for, v_i with v_i^2 / (2 a_i) + dt v_i = room_i -
-      dt^2/2 qdd_max_i (the discrete references' braking distance, one step of travel before
-      the cap acts, and the worst-case step of the joint bounds (26c)), with a_i = |w_i| a the
-      deceleration the joint gets when the axis brakes as hard as the cap may ask and every
-      joint can follow, a = min(deceleration, min_j share qdd_max_j / |w_j|);
+      dt^2 qdd_max_i (the discrete references' braking distance, one step of travel before
+      the cap acts, and twice the worst-case step of the joint bounds (26c)), with
+      a_i = |w_i| a the deceleration the joint gets when the axis brakes as hard as the cap
+      may ask and every joint can follow, a = min(deceleration, min_j share qdd_max_j / |w_j|);
     - acceleration: following the axis at constant speed takes qdd = (dw/ds) sd^2, so
       sd <= sqrt(share qdd_max_i / |dw_i/ds|), dw/ds from the last two cycles.
 
@@ -61,7 +61,7 @@ class AxisSpeedCap:
         n = qd_max.size
         self._qd_share = AXIS_SPEED_SHARE * qd_max
         self._qdd_share = AXIS_SPEED_SHARE * qdd_max
-        self._step_margin = 0.5 * self.dt * self.dt * qdd_max  # [rad] (26c)'s worst-case step
+        self._step_margin = self.dt * self.dt * qdd_max  # [rad] twice (26c)'s worst-case step (_joint_cap)
         self._JJt = np.zeros((6, 6))
         self._w = np.zeros(n)
         self._last_w = np.zeros(n)
@@ -154,12 +154,15 @@ class AxisSpeedCap:
             np.divide(self._qdd_share, absw, out=decel)
             axis = min(deceleration, float(decel.min()))
             np.multiply(absw, axis, out=decel)
-            # v^2 + 2 a_i dt v = 2 a_i (room - dt^2/2 qdd_max): the continuous sqrt(2 a_i room)
-            # ignored the step the joint still travels at v and the worst-case step that the
-            # bounds (26c) keep free, both of which dominate the last millimetre of room: the
-            # axis followed the cap to where (26c) demanded full braking of a joint (Panda
-            # joint 4, z1 joint 4: campaign seeds 1017, 1023), (26b) could no longer hold and
-            # the relaxed QP took the tool 0.2 mm off its axis
+            # v^2 + 2 a_i dt v = 2 a_i (room - dt^2 qdd_max): the continuous sqrt(2 a_i room)
+            # ignored the step the joint still travels at v and the worst-case step
+            # dt^2/2 qdd_max that the bounds (26c) keep free, both of which dominate the last
+            # millimetre of room: the axis followed the cap to where (26c) demanded full
+            # braking of a joint (Panda joint 4, z1 joint 4: campaign seeds 1017, 1023), (26b)
+            # could no longer hold and the relaxed QP took the tool 0.2 mm off its axis. Twice
+            # that step: a joint the cap stops at room dt^2/2 qdd_max is frozen by (26c) (no
+            # braking room left), and the CLIK, which must move it by nanometres to hold the
+            # pose, needed the relaxed QP every cycle (TALOS arm wrist, seed 1074: 37 cycles)
             room -= self._step_margin
             np.maximum(room, 0.0, out=room)
             room *= decel
