@@ -111,3 +111,29 @@ def test_obstacle_clearances_name_the_body_and_the_fixed_base(panda):
     _, distance, body, fixed = rows[1]
     assert 0.1 < distance < 0.5 and not fixed
     assert rows[2][1] > rows[1][1] or math.isclose(rows[2][1], 1.0, abs_tol=1e-9)
+
+
+def test_a_period_without_a_command_brakes_the_reference_along_its_path(panda):
+    """Seed 1081: a zero-velocity hold stopped every servo at its own bandwidth and took the tool
+    0.55 mm off its axis. Without a command the reference now slows down with every joint at the
+    same rate (its direction in joint space kept) and no joint beyond its acceleration limit."""
+    from types import SimpleNamespace
+
+    robot = SimRobot(panda, PlantConfig(), rate_hz=250)
+    robot.start()
+    dt = robot.period
+    qd = 0.3 * np.asarray(panda.qd_max) * np.array([1.0, -0.5, 0.8, 0.6, -1.0, 0.4, 0.2])
+    q = robot.q0 + dt * qd
+    robot.write(SimpleNamespace(q_ref=q, qd_ref=qd, u=np.zeros(panda.n)))
+    servo, previous = robot.plant.servo, qd.copy()
+    for _ in range(200):
+        robot.write(None)
+        start = servo.qd_ref.copy()
+        np.testing.assert_allclose(start, previous, rtol=0, atol=1e-12)  # continues where it was
+        decel = -servo.qdd_ref
+        assert np.all(np.abs(decel) <= np.asarray(panda.qdd_max) * (1 + 1e-9))
+        if np.any(start):
+            k = decel / start  # the same rate for every moving joint
+            np.testing.assert_allclose(k[start != 0], k[start != 0][0], rtol=1e-9)
+        previous = start + dt * servo.qdd_ref
+    assert not np.any(previous)  # at rest
