@@ -111,6 +111,9 @@ def browser():
 @pytest.fixture(scope="module")
 def context(browser, app):
     ctx = browser.new_context(viewport=VIEWPORT, accept_downloads=True)
+    # clicks, screenshots and downloads wait as long as the waits for values: software WebGL on a
+    # loaded 2-core machine renders at ~2 frames/s, and a click's round trips then took > 30 s
+    ctx.set_default_timeout(WAIT * 1e3)
     foreign = []
 
     def local_only(route):  # the page works offline: everything comes from the pendant

@@ -5,7 +5,10 @@
   clearance, the cycle time (the controller's step, its maximum over the last second) against
   the period, the loop's late cycles and deadline overruns since the start, the page's rate;
 * live plots of the last :data:`PLOT_SECONDS` of the force (the estimate and, in simulation,
-  the handle's spring) and of the TCP speed with its limit.
+  the handle's spring) and of the TCP speed with its limit. They take a sample at every refresh
+  but are redrawn only :data:`PLOT_HZ` times a second: each redraw sends and re-renders whole
+  10 s windows, and at the page's full rate a browser with software WebGL on a busy laptop fell
+  behind by seconds (clicks took up to 20 s; at 5 Hz, under 1.5 s).
 """
 
 from __future__ import annotations
@@ -20,14 +23,20 @@ from .labels import PROTECTIVE_STOP, metres, seconds, state_label, status_text
 from .shared import MODE_ENDED, MODE_PLANNING, MODE_REPLAY
 
 PLOT_SECONDS = 10.0  # [s] the plots' window
+PLOT_HZ = 5.0  # [Hz] the plots' redraws (the text read-outs follow every refresh)
 
 
 class Readouts:
     """Args: gui (``server.gui``: every page), v_max [m/s], clearance [m], has_obstacles,
-    pushes (simulated: the spring's force is plotted too), order: first GUI order to use."""
+    pushes (simulated: the spring's force is plotted too), order: first GUI order to use,
+    plot_hz [Hz]: the plots' redraw rate."""
 
     def __init__(self, gui, *, v_max: float, clearance: float, has_obstacles: bool, pushes: bool,
-                 order: float = 100.0):
+                 order: float = 100.0, plot_hz: float = PLOT_HZ):
+        if isinstance(plot_hz, bool) or not (isinstance(plot_hz, (int, float)) and math.isfinite(plot_hz) and plot_hz > 0.0):
+            raise ValueError(f"plot_hz = {plot_hz!r}: must be a finite rate > 0 [Hz]")
+        self._plot_period = 1.0 / float(plot_hz)
+        self._next_plot = -math.inf  # [s] page time the next redraw is due
         self.v_max, self.clearance, self.has_obstacles, self.pushes = v_max, clearance, has_obstacles, pushes
         self.state = gui.add_markdown("**#0 Disabled**", order=order)
         self.status = gui.add_markdown("Status: starting the control loop ...", order=order + 1)
@@ -105,6 +114,13 @@ class Readouts:
             self._force.popleft()
             self._spring.popleft()
             self._speed.popleft()
+        if now < self._next_plot - 1e-9:
+            return
+        # due on a fixed schedule, so the rate holds whatever the refresh rate; after a stall
+        # the schedule restarts rather than catching up
+        self._next_plot += self._plot_period
+        if self._next_plot <= now:
+            self._next_plot = now + self._plot_period
         x = np.array(t) - now
         force = (x, np.array(self._force)) + ((np.array(self._spring),) if self.pushes else ())
         self.force_plot.data = force
