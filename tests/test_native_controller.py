@@ -27,6 +27,7 @@ from leadthrough.scenario.runner import initial_pose
 
 sys.path.insert(0, str(Path(__file__).parent / "golden"))
 from golden_cases import CASES, scenario_of  # noqa: E402
+from test_native_equivalence import load_sample  # noqa: E402
 
 GOLDEN = Path(__file__).parent / "golden"
 TOL = 1e-9
@@ -45,10 +46,7 @@ def _run(ctrl, model, scenario, stream, attach_tracer_at=None):
     for k in range(len(stream["measurement.t"])):
         if attach_tracer_at is not None and k == attach_tracer_at:
             ctrl.tracer = BlockTracer(model.n)
-        m.t = float(stream["measurement.t"][k])
-        m.q[:], m.qd[:], m.tau[:] = stream["measurement.q"][k], stream["measurement.qd"][k], stream["measurement.tau"][k]
-        m.enabled = bool(stream["measurement.enabled"][k])
-        m.orientation = bool(stream["measurement.orientation"][k])
+        load_sample(m, stream, k)
         cmd = ctrl.step(m)
         ctrl.account_compute_time(m.t, float(stream["measurement.compute_time"][k]))
         rows.append(dict(status=cmd.status, motion_status=cmd.motion_status, safety=cmd.safety,

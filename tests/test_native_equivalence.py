@@ -163,6 +163,14 @@ def test_voting_and_state_machine_match_the_python_blocks():
 
 
 # -- the whole controller -------------------------------------------------------------------
+def load_sample(m: Measurement, stream: dict, k: int) -> None:
+    """Sample k of a recorded measurement stream into m (in place)."""
+    m.t = float(stream["measurement.t"][k])
+    m.q[:], m.qd[:], m.tau[:] = stream["measurement.q"][k], stream["measurement.qd"][k], stream["measurement.tau"][k]
+    m.enabled = bool(stream["measurement.enabled"][k])
+    m.orientation = bool(stream["measurement.orientation"][k])
+
+
 def replay(model, scenario, stream: dict, backend: str, **kwargs):
     """Feed a recorded measurement stream (and the compute times the loop reported) to a new
     controller of ``backend``; its block trace, statuses and events."""
@@ -174,10 +182,7 @@ def replay(model, scenario, stream: dict, backend: str, **kwargs):
     m = Measurement.zeros(model.n)
     statuses, events = [], []
     for k in range(len(stream["measurement.t"])):
-        m.t = float(stream["measurement.t"][k])
-        m.q[:], m.qd[:], m.tau[:] = stream["measurement.q"][k], stream["measurement.qd"][k], stream["measurement.tau"][k]
-        m.enabled = bool(stream["measurement.enabled"][k])
-        m.orientation = bool(stream["measurement.orientation"][k])
+        load_sample(m, stream, k)
         cmd = ctrl.step(m)
         ctrl.account_compute_time(m.t, float(stream["measurement.compute_time"][k]))
         statuses.append((cmd.status, cmd.motion_status, cmd.safety, cmd.state, cmd.axis, cmd.majority))

@@ -133,7 +133,8 @@ def test_a_period_without_a_command_brakes_the_reference_along_its_path(panda):
         decel = -servo.qdd_ref
         assert np.all(np.abs(decel) <= np.asarray(panda.qdd_max) * (1 + 1e-9))
         if np.any(start):
-            k = decel / start  # the same rate for every moving joint
-            np.testing.assert_allclose(k[start != 0], k[start != 0][0], rtol=1e-9)
+            moving = start != 0
+            k = decel[moving] / start[moving]  # the same rate for every moving joint
+            np.testing.assert_allclose(k, k[0], rtol=1e-9)
         previous = start + dt * servo.qdd_ref
     assert not np.any(previous)  # at rest

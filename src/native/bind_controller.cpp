@@ -27,9 +27,6 @@ using namespace leadthrough::arrays;
 namespace {
 using Two = nb::ndarray<const double, nb::shape<2>, nb::c_contig, nb::device::cpu>;
 
-void need(bool ok, const std::string& what) {
-  if (!ok) throw std::invalid_argument(what);
-}
 
 template <class Get, class Put>
 void scalar(nb::class_<Controller>& c, const char* name, Get get, Put put) {

@@ -28,9 +28,6 @@ Out2 view2(double* data, std::size_t rows, std::size_t cols, nb::handle owner) {
   return Out2(data, {rows, cols}, owner);
 }
 
-void need(bool ok, const char* what) {
-  if (!ok) throw std::invalid_argument(what);
-}
 void need_size(const In1& a, std::size_t size, const char* name) {
   if (a.shape(0) != size)
     throw std::invalid_argument(std::string(name) + " must have " + std::to_string(size) + " entries, got " +

@@ -21,9 +21,6 @@ using namespace leadthrough::arrays;
 namespace {
 using Six = nb::ndarray<const double, nb::shape<6>, nb::c_contig, nb::device::cpu>;
 
-void need(bool ok, const std::string& what) {
-  if (!ok) throw std::invalid_argument(what);
-}
 void need_size(const In1& a, std::size_t size, const char* name) {
   need(a.shape(0) == size, std::string(name) + " must have " + std::to_string(size) + " entries, got " +
                                std::to_string(a.shape(0)));
