@@ -215,7 +215,7 @@ class SimRobot(RobotInterface):
         before) asked the servos for a stop at their own bandwidth, far past any joint's
         acceleration limit and different in every joint: four dropped samples at 0.19 m/s
         took the Panda's tool 0.55 mm off its axis (campaign seed 1081)."""
-        q, qd, model = self._q_hold, self._qd_hold, self.model
+        q, qd = self._q_hold, self._qd_hold
         speed = np.abs(qd)
         if not speed.any():
             self.plant.set_reference(q, self._zero)
