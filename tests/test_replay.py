@@ -253,3 +253,39 @@ def test_replay_follows_the_straight_move_the_controller_just_drove_near_the_rea
     row = report["waypoints"][1]
     assert row["time_law_scale"] == moves[1].time_law_scale and row["position_error"] < 1e-4
     assert not report["breached"]
+
+
+def test_the_dense_check_measures_the_controllers_link_geometry(panda):
+    """A convex-geometry controller keeps its convex bodies at the clearance, so it guides the
+    arm closer than its capsules would allow; the check measures the same bodies (a capsule
+    check refused every move from there: the pendant's replay beside its box)."""
+    import pinocchio as pin
+
+    from leadthrough.motion.distances import DistanceQuery
+
+    setup = default_replay_setup("panda", model=panda)
+    q = np.array(panda.home)
+    box = BoxObstacle(center=[0.22, -0.21, 0.64], size=[0.2, 0.1, 0.3])  # the pendant's box
+    data = panda.pin_model.createData()
+    pin.forwardKinematics(panda.pin_model, data, q)
+    capsule = float(DistanceQuery(panda, [box], witnesses=False).compute(panda.capsule_segments(q)).distance.min())
+    convex = float(DistanceQuery(panda, [box], witnesses=False, geometry="convex")
+                   .compute_from_kinematics(data).distance.min())
+    assert convex > capsule + 0.01  # capsules enclose the links' hulls
+    q1 = q.copy()
+    q1[6] += 0.05  # a small wrist turn: the elbow stays where it is
+    program = program_from_waypoints("p", panda, [_waypoint(panda, "turn", q1)])
+
+    def with_geometry(geometry, clearance):
+        safety = dataclasses.replace(setup.controller.safety, link_geometry=geometry, clearance=clearance)
+        return ReplaySetup(model=panda, controller=dataclasses.replace(setup.controller, safety=safety),
+                           plant=setup.plant, obstacles=(box,), start=q)
+
+    between = 0.5 * (capsule + convex)
+    move = Replayer(with_geometry("convex", between)).plan(program)[0]
+    assert move.check.min_distance == pytest.approx(convex, abs=2e-3)
+    assert move.check.min_distance <= convex + 1e-9  # the start pose is a sample
+    with pytest.raises(ReplayRefused, match=r"'turn'.*capsule panda_link\d would come within"):
+        Replayer(with_geometry("capsules", between)).plan(program)
+    with pytest.raises(ReplayRefused, match=r"'turn'.*convex body of panda_link\d would come within"):
+        Replayer(with_geometry("convex", convex + 0.01)).plan(program)

@@ -1,8 +1,9 @@
 """Check a planned move before anything moves: densely sampled distances, joint and speed limits.
 
 Every move's path is sampled densely (no capsule end point travels more than
-``check_resolution`` between two samples), and at every sample the controller's capsules are
-measured against the obstacles (coal, through
+``check_resolution`` between two samples), and at every sample the controller's link geometry
+(``safety.link_geometry``: its capsules or its convex bodies, the distances the controller's
+rows keep at the clearance) is measured against the obstacles (coal, through
 :class:`~leadthrough.motion.distances.DistanceQuery`), the joints against their limits and
 the TCP against its speed limits. The first violation raises :class:`ReplayRefused` naming
 the waypoint.
@@ -15,6 +16,7 @@ from dataclasses import dataclass, field
 from typing import Callable
 
 import numpy as np
+import pinocchio as pin
 
 from ...motion.distances import DistanceQuery
 from ..program import Waypoint
@@ -25,10 +27,10 @@ MAX_REFINEMENTS = 12  # halvings of the sampling interval where capsules travel 
 
 @dataclass
 class PathCheck:
-    """What the dense check of one move found (capsule geometry, planned references)."""
+    """What the dense check of one move found (the controller's link geometry, planned references)."""
 
     samples: int = 0
-    min_distance: float = math.inf  # [m] capsule surface to obstacle
+    min_distance: float = math.inf  # [m] link surface (capsule or convex body) to obstacle
     min_distance_time: float = 0.0  # [s] into the move
     min_link: str | None = None
     min_obstacle: int | None = None
@@ -74,8 +76,12 @@ class PathChecker:
         self.config = config
         self.model = setup.model
         self.dt = setup.controller.dt
-        self._query = DistanceQuery(self.model, setup.obstacles, witnesses=False) if setup.obstacles else None
-        self._capsule_links = [c.link for c in self.model.capsules]
+        # the geometry the controller keeps at the clearance: a convex-geometry controller guides
+        # the arm closer than its capsules, and a capsule check refused every move from there
+        self.geometry = setup.controller.safety.geometry
+        self._query = (DistanceQuery(self.model, setup.obstacles, witnesses=False, geometry=self.geometry)
+                       if setup.obstacles else None)
+        self._data = self.model.pin_model.createData() if self.geometry == "convex" else None
 
     def sample_path(self, move: PlannedMove) -> None:
         """Sample the move so that no capsule end point travels more than check_resolution
@@ -111,15 +117,21 @@ class PathChecker:
             check.tcp_speed_max = max(check.tcp_speed_max, float(np.linalg.norm(twist[:3])))
             check.tcp_angular_speed_max = max(check.tcp_angular_speed_max, float(np.linalg.norm(twist[3:])))
             if self._query is not None:
-                out = self._query.compute(seg)
+                out = self._distances(q, seg)
                 dmin = float(out.distance.min())
                 if dmin < check.min_distance:
                     link, obstacle = np.unravel_index(int(np.argmin(out.distance)), out.distance.shape)
                     check.min_distance = dmin
                     check.min_distance_time = float(t)
-                    check.min_link = self._capsule_links[int(link)]
+                    check.min_link = self._query.body_link[int(link)]
                     check.min_obstacle = int(obstacle)
         move.states = states  # kept for the joint-limit check
+
+    def _distances(self, q: np.ndarray, segments: np.ndarray):
+        if self._data is None:
+            return self._query.compute(segments)
+        pin.forwardKinematics(self.model.pin_model, self._data, q)
+        return self._query.compute_from_kinematics(self._data)
 
     def check_limits(self, move: PlannedMove) -> None:
         """Refuse the move if its samples break the clearance, a joint or a TCP speed limit."""
@@ -154,7 +166,8 @@ class PathChecker:
         d = check.min_distance
         gap = (f"would come within {d * 1e3:.1f} mm of" if d >= 0.0 else
                f"would penetrate {-d * 1e3:.1f} mm into")
-        where = (f"capsule {check.min_link} {gap} obstacles[{check.min_obstacle}] "
+        body = "capsule" if self.geometry == "capsules" else "convex body of"
+        where = (f"{body} {check.min_link} {gap} obstacles[{check.min_obstacle}] "
                  f"{check.min_distance_time:.3f} s into the move")
         what = "the straight path" if straight else "the path"
         return ReplayRefused(index, w, f"{what} comes closer than the clearance {clearance:g} m: {where}",
