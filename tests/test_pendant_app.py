@@ -173,6 +173,22 @@ def loop_state(app, state: int, what: str, timeout: float = WAIT):
         f"late {last.late_cycles:g}, overruns {last.overruns:g}, page_rate {app.page_rate:.1f} Hz")
 
 
+def watch_text(page, text: str) -> None:
+    """Record in the page whether ``text`` was ever shown: a state the loop leaves within a
+    second (the arm catches up with the handle) may be on the page for less than a poll's gap."""
+    page.evaluate("""(t) => {
+        window.__seen = window.__seen || {};
+        window.__seen[t] = false;
+        const check = () => { if (document.body.textContent.includes(t)) window.__seen[t] = true; };
+        new MutationObserver(check).observe(document.body, {subtree: true, childList: true, characterData: true});
+        check();
+    }""", text)
+
+
+def was_shown(page, text: str) -> bool:
+    return bool(page.evaluate("(t) => window.__seen && window.__seen[t]", text))
+
+
 def hold(page, name: str):
     box = page.get_by_role("button", name=name, exact=True).bounding_box()
     page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
@@ -262,6 +278,7 @@ def test_dragging_the_handle_along_x_moves_the_tcp_along_x(page, app):
     start, ahead = project(client.camera, np.array([p0 + 0.5 * handle.scale * axis,
                                                     p0 + 0.5 * handle.scale * axis + 0.1 * axis]), box)
     step = (ahead - start) / np.linalg.norm(ahead - start)  # +x on the screen, per pixel
+    watch_text(page, "#2 Translate X")
     page.mouse.move(*start)
     time.sleep(0.3)
     page.mouse.down()
@@ -273,12 +290,14 @@ def test_dragging_the_handle_along_x_moves_the_tcp_along_x(page, app):
         page.mouse.move(*(start + DRAG_PIXELS * step), steps=8)
         wait_until(lambda: app.grabbed, "the handle to be grabbed")
         loop_state(app, 2, "the loop in Translate X")
-        page.get_by_text("#2 Translate X", exact=True).wait_for(timeout=WAIT * 1e3)
+        wait_until(lambda: was_shown(page, "#2 Translate X"), "the page to show #2 Translate X")
         moved = wait_until(lambda: (s := app.loop.read()).tcp_position[0] > p0[0] + 0.03 and s,
                            "the TCP to move 3 cm along +x")
         dy, dz = moved.tcp_position[1:] - p0[1:]
         assert abs(dy) < 2e-3 and abs(dz) < 2e-3, f"the TCP left the x line by {dy:.4f}, {dz:.4f} m"
-        assert np.linalg.norm(moved.push[:3]) > 3.0 and moved.push[0] > 0.0  # the spring pulls along +x
+        # the spring pulls along +x (how far it is stretched depends on how fast the page's drag
+        # reaches the server: under load the TCP was 9 mm behind the handle, 2.6 N)
+        assert moved.push[0] > 1.0 and moved.push[0] > 0.9 * np.linalg.norm(moved.push[:3])
     finally:
         page.mouse.up()
     wait_until(lambda: not app.grabbed, "the handle released")
