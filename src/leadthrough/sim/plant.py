@@ -23,7 +23,7 @@ from ..robot.model import RobotModel
 from .mujoco_model import POINT_OBSTACLE_RADIUS, build_mujoco, obstacle_kind
 from .servo import JointServo
 
-SIMULATION_VERSION = 4  # bump when the simulated physics or servo change (keys identification caches)
+SIMULATION_VERSION = 5  # bump when the simulated physics or servo change (keys identification caches)
 SERVO_RATE_SHARE = 0.1  # the velocity loops' bandwidth may be at most this share of the plant rate
 
 
@@ -53,7 +53,7 @@ class PlantConfig:
     torque_noise: float = 0.0
     encoder_noise: float = 0.0
     velocity_noise: float = 0.0
-    servo_bandwidth_hz: float = 40.0
+    servo_bandwidth_hz: float = 60.0
     seed: int = 0
 
     def __post_init__(self):

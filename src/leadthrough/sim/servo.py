@@ -9,7 +9,8 @@ would be unstable in the arm's light modes, e.g. two parallel joints turning opp
     v_cmd = clip(qd_ref + k_p (q_ref - q), -qd_max, qd_max)              position loop [1/s]
     a     = w (v_cmd - qd) + 3 w^2 / 16 int(v_cmd - qd) dt               velocity loop (PI)
     tau   = B(q_ref) a + G(q_ref) + B(q_ref) qdd_ref                      [N m], model feed-forward
-    tau    clipped at the effort limit (the integrator stops winding while it is)
+    tau    clipped at the effort limit (the integrator stops winding while it is, and tracks
+           the acceleration the clipped torque delivers: back-calculation at k_i / k_v)
 
 with k_p = w / 4 for the velocity loop's bandwidth w = 2 pi ``bandwidth_hz``: closed-loop
 poles at -0.42 w +- 0.36 w j and -0.15 w (damping >= 0.76). The slow real pole sets how fast a
@@ -197,6 +198,9 @@ class JointServo:
         saturated = ((out > self._tau_hi) & (step > 0.0)) | ((out < self._tau_lo) & (step < 0.0))
         step[saturated] = 0.0
         np.add(integral, step, out=following)
+        # back-calculation: the integrators track the acceleration the clipped torque delivers
+        delivered = np.linalg.solve(self.B_ref, clipped - self.tau_ff)
+        following += (self.ki / self.kv * self.dt) * (delivered - acc)
         np.minimum(out, self._tau_hi, out=out)
         np.maximum(out, self._tau_lo, out=out)
         return out
