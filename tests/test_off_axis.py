@@ -14,7 +14,11 @@ Two causes, each with a test that fails without its fix:
   where the joint bounds (26c) forced full braking, and the relaxed QP took the tool 0.2 mm off
   its axis (seeds 1017 panda: 20 cycles, 1023 z1: 22);
 * a dropped sample held the last position at zero velocity, a stop at each servo's bandwidth
-  (seed 1081 panda: 0.55 mm); the simulated drive now brakes the reference along its path.
+  (seed 1081 panda: 0.55 mm); the simulated drive now brakes the reference along its path;
+* the servo's 40 Hz loops gave way to the operator's hand as it let go or built up (20 N along
+  the axis, 10 N across it, changing within 80 ms): the true tool left its axis by 0.11-0.16 mm,
+  the commanded one stayed within 2 um (seeds 10012, 10196, 10268, 10876 ur3; 10176, 10360,
+  10512, 10544, 10704 kinova); the servo's bandwidth is now 60 Hz.
 """
 
 from __future__ import annotations
@@ -45,6 +49,24 @@ def test_the_true_tool_stays_on_its_axis_while_an_axis_motion_slows(seed):
     result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
     assert result.metrics["status"] == "ok"
     assert result.metrics["off_axis_cycles"] == 0
+
+
+# 1000-run campaign (seed 10000) seeds whose true tool left its axis by 0.11-0.16 mm with a
+# 40 Hz servo while the optimal QP kept the commanded tool within 2 um: the operator's hand,
+# 20 N along the axis and 10 N across it, let go or built up within 80 ms and the joints gave
+# way to the change by different amounts (a ramping disturbance leaves a joint 21 r / w^3
+# behind); at 60 Hz that lag is 0.30 of it (before: 6, 18, 42, 19 off-axis cycles)
+HAND_SEEDS = {10012: "ur3", 10268: "ur3", 10176: "kinova", 10360: "kinova"}
+
+
+@pytest.mark.parametrize("seed", sorted(HAND_SEEDS), ids=lambda s: f"{s}-{HAND_SEEDS[s]}")
+def test_the_true_tool_stays_on_its_axis_while_the_hand_lets_go(seed):
+    robot = robot_for(seed, default_robots())
+    assert robot == HAND_SEEDS[seed]
+    result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
+    assert result.metrics["status"] == "ok"
+    assert result.metrics["off_axis_cycles"] == 0
+    assert result.metrics["qp_failures"] == 0  # the QP was optimal throughout: the lag was the servo's
 
 
 # seeds whose tool left its axis through the cap's continuous braking curve (1017, 1023) or a
