@@ -38,8 +38,8 @@ DT = 0.004  # [s] the control period of _cap
 
 # campaign seeds (robots: every bundled arm, seed % 8) whose true tool left its axis by
 # 0.11-0.16 mm with the old servo, their commanded tool staying on it
-# (1028 ur3: 44 cycles then, 20 still: its lag is smaller, not gone)
-LAG_SEEDS = {1006: "xarm7", 1064: "kinova", 1070: "xarm7", 1078: "xarm7"}
+# (1028 ur3: 44 cycles then, 20 with 3 w^2 / 16 at 40 Hz, 0 with the 60 Hz servo)
+LAG_SEEDS = {1006: "xarm7", 1028: "ur3", 1064: "kinova", 1070: "xarm7", 1078: "xarm7"}
 
 
 @pytest.mark.parametrize("seed", sorted(LAG_SEEDS), ids=lambda s: f"{s}-{LAG_SEEDS[s]}")
