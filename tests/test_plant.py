@@ -129,3 +129,12 @@ def test_config_errors_name_the_field():
         PlantConfig(rate_hz=10)
     with pytest.raises(ConfigError, match=r"plant.servo_bandwidth_hz = 100: must be <= rate_hz / 10 = 25 for a stable discrete servo"):
         PlantConfig(rate_hz=250, servo_bandwidth_hz=100)
+
+
+def test_the_default_servo_bandwidth_fits_the_plant_rate():
+    """60 Hz by default; a plant too slow for it gets rate_hz / 10 instead of an error."""
+    assert PlantConfig().servo_bandwidth_hz == 60.0
+    assert PlantConfig(rate_hz=500).servo_bandwidth_hz == 50.0
+    assert PlantConfig(rate_hz=500, servo_bandwidth_hz=20.0).servo_bandwidth_hz == 20.0
+    with pytest.raises(ConfigError, match=r"plant.servo_bandwidth_hz = 60: must be <= rate_hz / 10 = 50"):
+        PlantConfig(rate_hz=500, servo_bandwidth_hz=60)

@@ -99,7 +99,7 @@ class PlantSection:
     seed: int = 1
     encoder_noise: float = 0.0
     velocity_noise: float = 0.0
-    servo_bandwidth_hz: float = 60.0
+    servo_bandwidth_hz: float | None = None  # None: the plant's default for its rate
 
 
 @dataclass(frozen=True)
@@ -244,7 +244,7 @@ def _plant(t: Table) -> PlantSection:
         seed=t.integer("seed", 1, minimum=0),
         encoder_noise=t.number("encoder_noise", 0.0, minimum=0.0, maximum=0.01, unit="rad"),
         velocity_noise=t.number("velocity_noise", 0.0, minimum=0.0, maximum=1.0, unit="rad/s"),
-        servo_bandwidth_hz=t.number("servo_bandwidth_hz", 60.0, minimum=1.0, maximum=1000.0, unit="Hz"),
+        servo_bandwidth_hz=t.number("servo_bandwidth_hz", None, minimum=1.0, maximum=1000.0, unit="Hz"),
     )
 
 

@@ -25,6 +25,7 @@ from .servo import JointServo
 
 SIMULATION_VERSION = 5  # bump when the simulated physics or servo change (keys identification caches)
 SERVO_RATE_SHARE = 0.1  # the velocity loops' bandwidth may be at most this share of the plant rate
+SERVO_BANDWIDTH_HZ = 60.0  # [Hz] the default velocity-loop bandwidth (lower if the plant rate needs it)
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,8 @@ class PlantConfig:
         torque_noise: [N m] std of the measured motor torque noise.
         encoder_noise: [rad] std of the measured joint position noise.
         velocity_noise: [rad/s] std of the measured joint velocity noise.
-        servo_bandwidth_hz: [Hz] bandwidth of each joint's velocity loop (see :class:`JointServo`).
+        servo_bandwidth_hz: [Hz] bandwidth of each joint's velocity loop (see :class:`JointServo`);
+            None: :data:`SERVO_BANDWIDTH_HZ`, or ``rate_hz`` / 10 if that is lower.
         seed: seed of the perturbations and noise.
     """
 
@@ -53,7 +55,7 @@ class PlantConfig:
     torque_noise: float = 0.0
     encoder_noise: float = 0.0
     velocity_noise: float = 0.0
-    servo_bandwidth_hz: float = 60.0
+    servo_bandwidth_hz: float | None = None
     seed: int = 0
 
     def __post_init__(self):
@@ -62,9 +64,11 @@ class PlantConfig:
         _checks.non_negative("plant.torque_noise", self.torque_noise)
         _checks.non_negative("plant.encoder_noise", self.encoder_noise)
         _checks.non_negative("plant.velocity_noise", self.velocity_noise)
-        _checks.positive("plant.servo_bandwidth_hz", self.servo_bandwidth_hz)
         _checks.integer("plant.seed", self.seed, 0)
         limit = SERVO_RATE_SHARE * self.rate_hz
+        if self.servo_bandwidth_hz is None:
+            object.__setattr__(self, "servo_bandwidth_hz", min(SERVO_BANDWIDTH_HZ, limit))
+        _checks.positive("plant.servo_bandwidth_hz", self.servo_bandwidth_hz)
         if self.servo_bandwidth_hz > limit:
             raise ConfigError("plant.servo_bandwidth_hz", self.servo_bandwidth_hz,
                               f"must be <= rate_hz / {1 / SERVO_RATE_SHARE:g} = {limit:g} for a stable "
