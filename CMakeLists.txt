@@ -57,8 +57,15 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE
   src/native/bind_blocks.cpp
   # the motion stage of Fig. 2 in one call
   src/native/stage.cpp src/native/bind_stage.cpp
-  src/native/controller.cpp src/native/bind_controller.cpp)
-target_include_directories(_native SYSTEM PRIVATE ${DAQP_INCLUDE_DIR} ${PINOCCHIO_INCLUDE_DIR} ${EIGEN3_INCLUDE_DIR} ${BOOST_INCLUDE_DIR})
+  src/native/controller.cpp src/native/bind_controller.cpp
+  # the simulated robot's servo and MuJoCo steps of a control period (MuJoCo's headers only)
+  src/native/plant_period.cpp src/native/bind_plant.cpp)
+# MuJoCo's headers from its wheel: the plant period reads mjData; it calls mj_step through the
+# loaded library's address, so nothing links libmujoco
+execute_process(COMMAND "${Python_EXECUTABLE}" -c "import mujoco, pathlib; print(pathlib.Path(mujoco.HEADERS_DIR).parent)"
+                OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE MUJOCO_INCLUDE_DIR)
+find_path(MUJOCO_HEADERS mujoco/mjdata.h PATHS ${MUJOCO_INCLUDE_DIR} NO_DEFAULT_PATH REQUIRED)
+target_include_directories(_native SYSTEM PRIVATE ${MUJOCO_HEADERS} ${DAQP_INCLUDE_DIR} ${PINOCCHIO_INCLUDE_DIR} ${EIGEN3_INCLUDE_DIR} ${BOOST_INCLUDE_DIR})
 # what pinocchio's CMake target would define (pinocchioTargets.cmake), minus template instantiation
 target_compile_definitions(_native PRIVATE
   BOOST_MPL_LIMIT_LIST_SIZE=30 BOOST_MPL_LIMIT_VECTOR_SIZE=30 BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS

@@ -25,6 +25,7 @@ void bind_qp(nb::module_& m);  // bind_qp.cpp
 void bind_stage(nb::module_& m);  // bind_stage.cpp: the motion stage in one call
 void bind_supervisor(nb::module_& m);  // bind_supervisor.cpp: the safety supervisor
 void bind_controller(nb::module_& m);  // bind_controller.cpp: the whole controller cycle in one call
+void bind_plant(nb::module_& m);  // bind_plant.cpp: the simulated robot's servo and MuJoCo steps of a period
 
 namespace {
 Out1 view(double* data, std::size_t size, nb::handle owner) { return Out1(data, {size}, owner); }
@@ -40,6 +41,7 @@ NB_MODULE(_native, m) {
   bind_stage(m);
   bind_supervisor(m);
   bind_controller(m);
+  bind_plant(m);
   m.def("allocations_counted", &allocations_counted,
         "Heap allocations made inside the native cycles (counting scopes) since the last reset.");
   m.def("reset_allocations_counted", &reset_allocations_counted);

@@ -33,6 +33,7 @@ from .faults import Fault, FaultInjector
 from .hand import ScriptedOperator
 from .mujoco_model import POINT_OBSTACLE_RADIUS, obstacle_kind
 from .mujoco_warnings import last_message
+from .native_period import plant_period
 from .plant import Plant, PlantConfig
 
 UNSTABLE_SPEED_FACTOR = 20.0  # |qd| above this many times qd_max: the simulation blew up
@@ -101,6 +102,8 @@ class SimRobot(RobotInterface):
         self._state_bound = np.concatenate([np.full(n, _FINITE_SUM_BOUND), self._speed_limit,
                                             self._acceleration_limit])
         self._state_ok = np.zeros(3 * n, dtype=bool)
+        # the period's plant steps compiled (None: the Python loop of _steps), same bits
+        self._native_period = plant_period(self)
 
     def obstacle_clearances(self, q: np.ndarray) -> list[tuple[int, float, str, bool]]:
         """At the pose ``q`` [rad], per obstacle: (index, smallest distance [m] to the plant's
@@ -188,8 +191,20 @@ class SimRobot(RobotInterface):
             plant.set_reference(q_start, qd_start, command.u)
             self._q_hold[:] = command.q_ref
             self._qd_hold[:] = command.qd_ref
-        contacts = 0
         t_start = plant.time
+        native = self._native_period
+        if native is not None and native.applies():
+            self.truth.contacts = native.run()
+        else:
+            self.truth.contacts = self._steps(hand)
+        if self.fault is None:
+            self._check_stability(t_start)
+
+    def _steps(self, hand) -> int:
+        """The plant steps of the period (the specification of NativePeriod.run); returns how
+        many ended in contact."""
+        plant = self.plant
+        contacts = 0
         last = self.substeps - 1
         for sub in range(self.substeps):
             # the push is evaluated at every plant step while it ramps; between ramps it is constant
@@ -199,9 +214,7 @@ class SimRobot(RobotInterface):
             if sub != last:  # the measured signals are read after the period's last step only
                 plant.skip_measurement()
             contacts += plant.step().contacts > 0
-        self.truth.contacts = contacts
-        if self.fault is None:
-            self._check_stability(t_start)
+        return contacts
 
     def _hold(self) -> None:
         """A period without a command: the reference (q_hold [rad], qd_hold [rad/s], where the

@@ -1,0 +1,152 @@
+"""The compiled plant period: the servo and MuJoCo steps of one control period in one call.
+
+:meth:`SimRobot.write`'s loop over the plant steps of a period (``Plant.step``, with the servo
+of :class:`~leadthrough.sim.servo.JointServo` and the pushes of ``Plant.set_wrench``) is the
+specification; ``leadthrough._native.PlantPeriod`` computes the same bits (tests/test_plant_period.py)
+without a Python call per step. It works on the Python objects' own buffers, by address:
+mjModel and mjData, the servo's reference table and the plant's views, and calls MuJoCo's
+``mj_step`` / ``mj_applyFT`` and the BLAS ``dgemv`` that numpy's ``dot`` uses, from the
+libraries already loaded. :func:`plant_period` returns None where it does not apply (no
+compiled core, another MuJoCo than the one it was built for, another BLAS), and the Python
+loop runs.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+from functools import lru_cache
+
+import mujoco
+import numpy as np
+
+from .hand import ScriptedOperator
+
+
+@lru_cache(maxsize=1)
+def _functions() -> tuple[int, int, int] | None:
+    """Addresses of mj_step, mj_applyFT and numpy's cblas_dgemv, or None."""
+    libs = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
+    blas = glob.glob(os.path.join(libs, "libscipy_openblas64_*.so"))
+    mj = glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
+    if len(blas) != 1 or not mj:
+        return None
+    try:
+        blas_lib = ctypes.CDLL(blas[0], mode=os.RTLD_NOLOAD | os.RTLD_LAZY)  # numpy's, already loaded
+        mj_lib = ctypes.CDLL(sorted(mj)[0], mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+        dgemv = blas_lib.scipy_cblas_dgemv64_
+        step, apply_ft = mj_lib.mj_step, mj_lib.mj_applyFT
+    except (OSError, AttributeError):
+        return None
+    address = lambda f: ctypes.cast(f, ctypes.c_void_p).value  # noqa: E731
+    return address(step), address(apply_ft), address(dgemv)
+
+
+def _native_class():
+    try:
+        from .. import _native
+    except ImportError:
+        return None
+    cls = getattr(_native, "PlantPeriod", None)
+    if cls is None or getattr(_native, "MUJOCO_HEADER_VERSION", None) != mujoco.mj_version():
+        return None
+    return cls
+
+
+def _address(a: np.ndarray) -> int:
+    """The data address of a C-contiguous array (ValueError otherwise)."""
+    if not a.flags.c_contiguous:
+        raise ValueError(f"an array handed to the plant period must be C-contiguous, got strides {a.strides}")
+    return a.__array_interface__["data"][0]
+
+
+class NativePeriod:
+    """One SimRobot's compiled period: ``run(t_start)`` does what the Python loop of
+    :meth:`SimRobot.write` does after the references are set, and returns the number of steps
+    that ended in contact; ``applies()`` says whether it may run this period."""
+
+    def __init__(self, cls, functions, robot):
+        plant, servo = robot.plant, robot.plant.servo
+        self.robot, self.plant, self.servo = robot, plant, servo
+        steps = robot.substeps
+        n = plant.n
+        m = plant.mj_model
+        self._wrenches = np.zeros((steps, 6))
+        self._reset = np.zeros(steps, dtype=np.uint8)
+        obstacle = np.zeros(m.ngeom, dtype=np.uint8)
+        obstacle[plant._obstacle_geoms] = 1
+        sample = plant._sample
+        noisy = plant._noisy
+        # owners of every buffer handed over by address (kept alive as long as this object)
+        self._keep = [servo._table, servo._lag_column, servo.q_ref, servo.qd_ref, servo.qdd_ref,
+                      servo._qd_lo, servo._qd_hi, servo._tau_lo, servo._tau_hi,
+                      plant._qpos_view, plant._qvel_view, plant._ctrl_view, plant._applied_view,
+                      plant._tau_cmd, sample.tau_ext_true, plant._wrench, plant._joint_torque,
+                      sample.q if noisy else plant._tau_cmd, sample.qd if noisy else plant._tau_cmd,
+                      sample.tau if noisy else plant._tau_cmd, obstacle]
+        buffers = [_address(a) for a in self._keep]
+        # the servo's two integral rows, used in turn (JointServo.torque)
+        self._integrals = {id(b[2]): _address(b[2]) for b in servo._buffers}
+        step, apply_ft, dgemv = functions
+        self._period = cls(m._address, plant.mj_data._address, n, steps, int(plant.tcp_body), noisy,
+                           bool(plant._has_obstacles), buffers,
+                           (float(servo._kp[0]), float(servo._gains[0, 0]), float(servo._gains[1, 0])),
+                           step, apply_ft, dgemv)
+        self._steps = steps
+        self._no_noise = np.zeros((steps, 3, n))
+        self._wrench_rows, self._reset_rows = _address(self._wrenches), _address(self._reset)
+
+    def run(self) -> int:
+        robot, plant, servo, hand = self.robot, self.plant, self.servo, self.robot.hand
+        wrenches, reset, tcp = self._wrenches, self._reset, robot._tcp
+        # the pushes of the steps, evaluated where the Python loop evaluates them
+        t = plant.mj_data.time
+        dt = plant.mj_model.opt.timestep
+        for sub in range(self._steps):
+            if sub == 0 or hand.ramping:
+                wrenches[sub] = hand.at(t, tcp)
+                reset[sub] = 1
+            else:
+                reset[sub] = 0
+            t = t + dt
+        B, tau_ff = servo.B_ref, servo.tau_ff
+        if plant._noisy:
+            noise = plant._noise[plant._noise_index:]
+        else:
+            noise = self._no_noise
+        contact_steps, last_contacts, nxt, pushing = self._period.run(
+            self._wrench_rows, self._reset_rows, _address(B), _address(tau_ff), self._integrals[id(servo.integral)],
+            servo.t_ref, _address(noise), plant._disturbed)
+        servo._next = nxt
+        plant._pushing = pushing
+        if plant._noisy:
+            plant._noise_index += self._steps
+        sample = plant._sample
+        sample.t = plant.mj_data.time
+        sample.contacts = last_contacts
+        return contact_steps
+
+    def applies(self) -> bool:
+        """The period can run compiled: the noise block holds its steps, the servo's matrices
+        are C-ordered float64 (numpy's dot would call another BLAS path otherwise), no step
+        is marked to skip its measurement already."""
+        plant, servo = self.plant, self.servo
+        if (plant._skip_measurement or not isinstance(self.robot.hand, ScriptedOperator)
+                or servo._table is not self._keep[0] or id(servo.integral) not in self._integrals):
+            return False
+        if plant._noisy and plant._noise_index + self._steps > plant._noise.shape[0]:
+            return False
+        B, ff = servo.B_ref, servo.tau_ff
+        return (B.dtype == np.float64 and B.flags.c_contiguous and ff.dtype == np.float64
+                and ff.flags.c_contiguous and servo.integral.flags.c_contiguous)
+
+
+def plant_period(robot) -> NativePeriod | None:
+    """The compiled period of ``robot`` (a SimRobot), or None where it does not apply."""
+    cls = _native_class()
+    functions = _functions()
+    if (cls is None or functions is None or os.environ.get("LEADTHROUGH_PYTHON_PLANT")
+            or not isinstance(robot.hand, ScriptedOperator)):  # (its pushes depend on t alone)
+        return None
+    return NativePeriod(cls, functions, robot)

@@ -1,0 +1,136 @@
+#include "plant_period.hpp"
+
+#include <cmath>
+#include <cstring>
+
+namespace leadthrough {
+namespace {
+constexpr int kRowMajor = 101;  // CBLAS_ORDER, CBLAS_TRANSPOSE
+constexpr int kNoTrans = 111;
+
+// numpy's clip of a float (clip.cpp: NaN passes, then max(x, lo) and min(., hi) as a > b ? a : b)
+inline double np_clip(double x, double lo, double hi) {
+  if (std::isnan(x)) return x;
+  const double m = x > lo ? x : lo;
+  return m < hi ? m : hi;
+}
+// np.minimum / np.maximum against a limit that is never NaN: a NaN passes
+inline double np_minimum(double a, double b) { return (std::isnan(a) || a < b) ? a : b; }
+inline double np_maximum(double a, double b) { return (std::isnan(a) || a > b) ? a : b; }
+}  // namespace
+
+PlantPeriod::PlantPeriod(const mjModel* m, mjData* d, int n, int steps, int tcp_body, bool noisy,
+                         bool has_obstacles, const PlantBuffers& buffers, MjStepFn step, MjApplyFTFn apply_ft,
+                         DgemvFn dgemv)
+    : m_(m), d_(d), n_(n), steps_(steps), tcp_body_(tcp_body), noisy_(noisy), has_obstacles_(has_obstacles),
+      b_(buffers), step_(step), apply_ft_(apply_ft), dgemv_(dgemv),
+      pos_(n), vel_(n), error_(n), acc_(n), following_(n), clipped_(n) {}
+
+// JointServo.torque at time t into ctrl, advancing the integral.
+void PlantPeriod::torque(double t, double t_ref, const double* B, const double* tau_ff, double* integral) {
+  const int n = n_;
+  const double lag = t - t_ref;
+  const double* pos;
+  const double* vel;
+  if (next_ < steps_ && lag == b_.lags[next_]) {
+    pos = b_.table + next_ * n;
+    vel = b_.table + (steps_ + next_) * n;
+    ++next_;
+  } else {  // JointServo._reference
+    const double half = 0.5 * lag;
+    for (int j = 0; j < n; ++j) {
+      pos_[j] = ((b_.qdd_ref[j] * half + b_.qd_ref[j]) * lag) + b_.q_ref[j];
+      vel_[j] = b_.qdd_ref[j] * lag + b_.qd_ref[j];
+    }
+    pos = pos_.data();
+    vel = vel_.data();
+  }
+  const double* q = b_.qpos;
+  const double* qd = b_.qvel;
+  double* e = error_.data();
+  for (int j = 0; j < n; ++j) {
+    double v = (pos[j] - q[j]) * b_.kp;
+    v = v + vel[j];
+    e[j] = np_clip(v, b_.qd_lo[j], b_.qd_hi[j]) - qd[j];
+    acc_[j] = e[j] * b_.kv + integral[j];
+    following_[j] = e[j] * b_.ki_dt + integral[j];
+  }
+  double* out = b_.ctrl;
+  dgemv_(kRowMajor, kNoTrans, n, n, 1.0, B, n, acc_.data(), 1, 0.0, out, 1);
+  bool clipped = false;
+  for (int j = 0; j < n; ++j) {
+    out[j] = out[j] + tau_ff[j];
+    clipped_[j] = np_clip(out[j], b_.tau_lo[j], b_.tau_hi[j]);
+    clipped = clipped || std::memcmp(&clipped_[j], &out[j], sizeof(double)) != 0;
+  }
+  if (!clipped) {
+    std::memcpy(integral, following_.data(), n * sizeof(double));
+    return;
+  }
+  // conditional integration: no winding further into a saturated torque
+  for (int j = 0; j < n; ++j) {
+    double s = e[j] * b_.ki_dt;
+    if ((out[j] > b_.tau_hi[j] && s > 0.0) || (out[j] < b_.tau_lo[j] && s < 0.0)) s = 0.0;
+    integral[j] = integral[j] + s;
+    out[j] = np_maximum(np_minimum(out[j], b_.tau_hi[j]), b_.tau_lo[j]);
+  }
+}
+
+PeriodResult PlantPeriod::run(const double* wrenches, const uint8_t* reset, const double* B, const double* tau_ff,
+                              double* integral, double t_ref, const double* noise, bool disturbed) {
+  const int n = n_;
+  const int last = steps_ - 1;
+  const double* force = b_.wrench;
+  const double* moment = b_.wrench + 3;
+  PeriodResult result;
+  bool pushing = false;
+  next_ = 0;
+  for (int sub = 0; sub < steps_; ++sub) {
+    if (reset[sub]) {  // Plant.set_wrench
+      pushing = false;
+      for (int i = 0; i < 6; ++i) {
+        b_.wrench[i] = wrenches[6 * sub + i];
+        pushing = pushing || b_.wrench[i] != 0.0;  // (NaN counts, as in np.count_nonzero)
+      }
+      if (!(pushing || disturbed)) {
+        std::memset(d_->qfrc_applied, 0, m_->nv * sizeof(mjtNum));
+        std::memset(b_.tau_ext_true, 0, n * sizeof(double));
+      }
+    }
+    torque(d_->time, t_ref, B, tau_ff, integral);
+    const bool measure = sub == last;
+    if (measure || !noisy_) std::memcpy(b_.tau_cmd, b_.ctrl, n * sizeof(double));
+    if (pushing || disturbed) {
+      std::memset(d_->qfrc_applied, 0, m_->nv * sizeof(mjtNum));
+      if (pushing) apply_ft_(m_, d_, force, moment, d_->xpos + 3 * tcp_body_, tcp_body_, d_->qfrc_applied);
+      if (disturbed)
+        for (int j = 0; j < n; ++j) b_.applied[j] += b_.joint_torque[j];
+      std::memcpy(b_.tau_ext_true, b_.applied, n * sizeof(double));
+    }
+    step_(m_, d_);
+    if (noisy_ && measure) {
+      const double* k = noise + sub * 3 * n;
+      for (int j = 0; j < n; ++j) {
+        b_.q_meas[j] = b_.qpos[j] + k[j];
+        b_.qd_meas[j] = b_.qvel[j] + k[n + j];
+        b_.tau_meas[j] = b_.tau_cmd[j] + k[2 * n + j];
+      }
+    }
+    int contacts = 0;
+    if (has_obstacles_ && d_->ncon) {
+      for (int i = 0; i < d_->ncon; ++i) {
+        const mjContact& c = d_->contact[i];
+        const bool a = c.geom[0] >= 0 && b_.obstacle_geom[c.geom[0]];
+        const bool o = c.geom[1] >= 0 && b_.obstacle_geom[c.geom[1]];
+        if (a != o && c.dist < 0.0) ++contacts;
+      }
+    }
+    result.contact_steps += contacts > 0;
+    result.last_contacts = contacts;
+  }
+  result.next = next_;
+  result.pushing = pushing;
+  return result;
+}
+
+}  // namespace leadthrough

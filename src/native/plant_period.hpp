@@ -1,0 +1,87 @@
+// One control period of the simulated robot's plant: the joint servo and the MuJoCo steps of
+// SimRobot.write, compiled. The Python code (sim/servo.py JointServo.torque, sim/plant.py
+// Plant.step, Plant.set_wrench) is the specification; this computes the same bits: the same
+// operations in the same order, SSE2 without FMA, numpy's clip and minimum/maximum rules, the
+// servo's B a through the very BLAS function numpy's dot calls (its address comes from Python),
+// and MuJoCo's own mj_step and mj_applyFT (addresses of the loaded library's functions).
+#pragma once
+
+#include <cstdint>
+#include <vector>
+
+#include <mujoco/mjdata.h>
+#include <mujoco/mjmodel.h>
+
+namespace leadthrough {
+
+using MjStepFn = void (*)(const mjModel*, mjData*);
+using MjApplyFTFn = void (*)(const mjModel*, mjData*, const mjtNum*, const mjtNum*, const mjtNum*, int, mjtNum*);
+// cblas_dgemv of an ILP64 OpenBLAS (order, trans, m, n, alpha, A, lda, x, incx, beta, y, incy)
+using DgemvFn = void (*)(int, int, int64_t, int64_t, double, const double*, int64_t, const double*, int64_t,
+                         double, double*, int64_t);
+
+// The Python objects' buffers, read and written in place (addresses of numpy arrays that live
+// as long as the plant).
+struct PlantBuffers {
+  // JointServo
+  const double* table;    // (2 steps, n): the positions, then the velocities of the period's steps
+  const double* lags;     // (steps,) [s] the lags the table was computed for
+  const double* q_ref;    // [rad], qd_ref [rad/s], qdd_ref [rad/s^2]: the quadratic hold
+  const double* qd_ref;
+  const double* qdd_ref;
+  const double* qd_lo;    // [rad/s] velocity command limits
+  const double* qd_hi;
+  const double* tau_lo;   // [N m] effort limits
+  const double* tau_hi;
+  double kp, kv, ki_dt;   // [1/s], [1/s], [1/s] (k_i dt)
+  // Plant
+  double* qpos;           // the joints' views of mjData (contiguous, n)
+  double* qvel;
+  double* ctrl;
+  double* applied;        // the joints' view of qfrc_applied
+  double* tau_cmd;        // [N m] the commanded torque as measured (noise-free)
+  double* tau_ext_true;   // [N m] the sample's true external torque
+  double* wrench;         // (6,) the plant's push (force, torque) [N, N m]
+  const double* joint_torque;  // [N m] the joints' disturbance
+  double* q_meas;         // the noisy plant's measured signals (unused noise-free)
+  double* qd_meas;
+  double* tau_meas;
+  const uint8_t* obstacle_geom;  // (ngeom,) 1 for an obstacle's geom
+};
+
+struct PeriodResult {
+  int contact_steps = 0;   // steps that ended with a robot-obstacle contact
+  int last_contacts = 0;   // the contacts after the last step
+  int next = 0;            // the servo's next table row
+  bool pushing = false;    // the last wrench is not zero
+};
+
+class PlantPeriod {
+ public:
+  PlantPeriod(const mjModel* m, mjData* d, int n, int steps, int tcp_body, bool noisy, bool has_obstacles,
+              const PlantBuffers& buffers, MjStepFn step, MjApplyFTFn apply_ft, DgemvFn dgemv);
+
+  // The period's `steps` plant steps. wrenches (steps, 6) [N, N m]: the push at each step;
+  // reset (steps,): whether the push was set anew before that step (Plant.set_wrench);
+  // B (n, n) C order and tau_ff (n,): the servo's nominal inertia and feed-forward;
+  // integral (n,): the servo's integral [rad/s^2], advanced in place; t_ref [s]: the reference's
+  // time; noise (steps, 3, n) or null: the noise of the steps; disturbed: joint_torque is not zero.
+  PeriodResult run(const double* wrenches, const uint8_t* reset, const double* B, const double* tau_ff,
+                   double* integral, double t_ref, const double* noise, bool disturbed);
+
+ private:
+  void torque(double t, double t_ref, const double* B, const double* tau_ff, double* integral);
+
+  const mjModel* m_;
+  mjData* d_;
+  int n_, steps_, tcp_body_;
+  bool noisy_, has_obstacles_;
+  PlantBuffers b_;
+  MjStepFn step_;
+  MjApplyFTFn apply_ft_;
+  DgemvFn dgemv_;
+  int next_ = 0;
+  std::vector<double> pos_, vel_, error_, acc_, following_, clipped_;
+};
+
+}  // namespace leadthrough

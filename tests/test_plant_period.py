@@ -1,0 +1,98 @@
+"""The compiled plant period (sim/native_period.py) computes the bits of the Python loop it
+replaces (SimRobot._steps: JointServo.torque, Plant.set_wrench, Plant.step): two simulated
+robots, one stepping each period in the compiled core and one in Python, are driven with the
+same commands, pushes and disturbances, and every state, measurement and truth they expose is
+compared byte for byte after every period: ramped pushes and torques, a noisy plant (noise
+blocks refilled), saturated torques (conditional integration), periods without a command
+(the brake hold, references off the prepared table), contacts with obstacles, joint torques."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from leadthrough.controller.command import Command
+from leadthrough.motion.obstacles import BoxObstacle
+from leadthrough.sim.hand import OperatorSegment, ScriptedOperator
+from leadthrough.sim.plant import PlantConfig
+from leadthrough.sim.sim_robot import SimRobot
+
+pytest.importorskip("leadthrough._native")
+
+
+def _operator():
+    push = dict(kind="push", orientation=False, goal=None, stiffness=200.0, max_force=25.0, enable=True)
+    return ScriptedOperator((
+        OperatorSegment(start=0.05, end=0.5, force=np.array([-16.0, 5.0, -5.0]), torque=np.zeros(3), ramp=0.2, **push),
+        OperatorSegment(start=0.55, end=0.9, force=np.zeros(3), torque=np.array([1.2, 0.36, -0.36]), ramp=0.1,
+                        **push),
+        OperatorSegment(start=0.95, end=1.2, force=np.array([0.0, 30.0, 10.0]), torque=np.zeros(3), ramp=0.0,
+                        **push),
+    ))
+
+
+def _pair(model, cfg, obstacles=()):
+    robots = [SimRobot(model, cfg, rate_hz=250, obstacles=obstacles, hand=_operator()) for _ in range(2)]
+    assert robots[0]._native_period is not None
+    robots[1]._native_period = None  # the Python loop, the specification
+    return robots
+
+
+def _state(robot):
+    plant, servo, d = robot.plant, robot.plant.servo, robot.plant.mj_data
+    s = plant._sample
+    arrays = [d.qpos, d.qvel, d.qacc, d.ctrl, d.qfrc_applied, d.act, plant._tau_cmd, plant._wrench, servo.integral,
+              s.q, s.qd, s.tau, s.q_true, s.qd_true, s.tau_ext_true, robot.truth.q, robot.truth.qd,
+              robot.truth.tcp_position, robot.truth.tcp_twist, robot.truth.wrench]
+    scalars = (d.time, s.t, s.contacts, robot.truth.contacts, bool(plant._pushing), plant._noise_index, servo._next,
+               robot.fault)
+    return b"".join(np.ascontiguousarray(a).tobytes() for a in arrays), repr(scalars)
+
+
+@pytest.mark.parametrize("case", ["noisy", "saturating", "contacts"])
+def test_the_compiled_period_computes_the_python_loops_bits(panda, case):
+    rng = np.random.default_rng({"noisy": 1, "saturating": 2, "contacts": 3}[case])
+    n = panda.n
+    obstacles = ()
+    cfg = PlantConfig(inertia_error=0.05, viscous=0.1, static=0.2, torque_noise=0.05, seed=7)
+    if case == "noisy":
+        cfg = PlantConfig(inertia_error=0.05, viscous=0.1, static=0.2, torque_noise=0.05, encoder_noise=1e-5,
+                          velocity_noise=1e-3, seed=7)
+    if case == "contacts":
+        tcp = panda.tcp_pose(np.array(panda.home)).position
+        obstacles = (BoxObstacle(center=tcp + [0.0, 0.0, -0.12], size=[0.3, 0.3, 0.05]),)
+    robots = _pair(panda, cfg, obstacles)
+    for r in robots:
+        r.start()
+    q = np.array(panda.home, dtype=float)
+    qd = np.zeros(n)
+    saturated = contacts = holds = 0
+    for k in range(400):  # 1.6 s: every push segment, and 1600 noise draws (a block refilled)
+        if k == 120:
+            for r in robots:
+                r.plant.set_joint_torque(np.linspace(-2.0, 2.0, n))
+        if k == 260:
+            for r in robots:
+                r.plant.set_joint_torque(np.zeros(n))
+        reads = [r.read() for r in robots]
+        assert (reads[0] is None) == (reads[1] is None)
+        scale = 400.0 if case == "saturating" and k % 9 < 3 else 2.0
+        u = rng.normal(0.0, scale, n)
+        if case == "contacts":
+            u[1] = 20.0 if k < 200 else -20.0  # down onto the box, then up off it
+        qd_next = np.clip(qd + u * 0.004, -np.asarray(panda.qd_max), np.asarray(panda.qd_max))
+        q = q + 0.004 * qd_next
+        qd = qd_next
+        command = None if k % 23 in (5, 6) else Command(q_ref=q.copy(), qd_ref=qd.copy(), u=u)
+        holds += command is None
+        for r in robots:
+            r.write(command)
+        a, b = _state(robots[0]), _state(robots[1])
+        assert a == b, f"cycle {k}: the compiled period differs from the Python loop"
+        saturated += bool(np.any(np.abs(robots[1].plant._tau_cmd) >= np.asarray(panda.tau_max)))
+        contacts += robots[1].truth.contacts
+    assert holds > 20
+    if case == "saturating":
+        assert saturated > 20
+    if case == "contacts":
+        assert contacts > 20
