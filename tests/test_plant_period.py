@@ -31,10 +31,12 @@ def _operator():
     ))
 
 
-def _pair(model, cfg, obstacles=()):
+def _pair(model, cfg, obstacles=(), tabulate=False):
     robots = [SimRobot(model, cfg, rate_hz=250, obstacles=obstacles, hand=_operator()) for _ in range(2)]
-    assert robots[0]._native_period is not None
-    robots[1]._native_period = None  # the Python loop, the specification
+    assert robots[0]._native_period is not None and not robots[0].plant.servo.tabulate
+    robots[0].plant.servo.tabulate = tabulate  # (the compiled period looks the table up when there is one)
+    robots[1]._native_period = None  # the Python loop, the specification, with its reference table
+    robots[1].plant.servo.tabulate = True
     return robots
 
 
@@ -44,24 +46,24 @@ def _state(robot):
     arrays = [d.qpos, d.qvel, d.qacc, d.ctrl, d.qfrc_applied, d.act, plant._tau_cmd, plant._wrench, servo.integral,
               s.q, s.qd, s.tau, s.q_true, s.qd_true, s.tau_ext_true, robot.truth.q, robot.truth.qd,
               robot.truth.tcp_position, robot.truth.tcp_twist, robot.truth.wrench]
-    scalars = (d.time, s.t, s.contacts, robot.truth.contacts, bool(plant._pushing), plant._noise_index, servo._next,
+    scalars = (d.time, s.t, s.contacts, robot.truth.contacts, bool(plant._pushing), plant._noise_index,
                robot.fault)
     return b"".join(np.ascontiguousarray(a).tobytes() for a in arrays), repr(scalars)
 
 
-@pytest.mark.parametrize("case", ["noisy", "saturating", "contacts"])
+@pytest.mark.parametrize("case", ["noisy", "saturating", "contacts", "tabulated"])
 def test_the_compiled_period_computes_the_python_loops_bits(panda, case):
-    rng = np.random.default_rng({"noisy": 1, "saturating": 2, "contacts": 3}[case])
+    rng = np.random.default_rng({"noisy": 1, "saturating": 2, "contacts": 3, "tabulated": 4}[case])
     n = panda.n
     obstacles = ()
     cfg = PlantConfig(inertia_error=0.05, viscous=0.1, static=0.2, torque_noise=0.05, seed=7)
-    if case == "noisy":
+    if case in ("noisy", "tabulated"):
         cfg = PlantConfig(inertia_error=0.05, viscous=0.1, static=0.2, torque_noise=0.05, encoder_noise=1e-5,
                           velocity_noise=1e-3, seed=7)
     if case == "contacts":
         tcp = panda.tcp_pose(np.array(panda.home)).position
         obstacles = (BoxObstacle(center=tcp + [0.0, 0.0, -0.12], size=[0.3, 0.3, 0.05]),)
-    robots = _pair(panda, cfg, obstacles)
+    robots = _pair(panda, cfg, obstacles, tabulate=case == "tabulated")
     for r in robots:
         r.start()
     q = np.array(panda.home, dtype=float)

@@ -24,7 +24,7 @@ template <class T> T* at(std::uintptr_t address) { return reinterpret_cast<T*>(a
 
 const char* kBuffers[] = {"table", "lags", "q_ref", "qd_ref", "qdd_ref", "qd_lo", "qd_hi", "tau_lo", "tau_hi",
                           "qpos", "qvel", "ctrl", "applied", "tau_cmd", "tau_ext_true", "wrench", "joint_torque",
-                          "q_meas", "qd_meas", "tau_meas", "obstacle_geom"};
+                          "q_meas", "qd_meas", "tau_meas", "obstacle_geom", "qacc", "state_bound"};
 constexpr std::size_t kCount = sizeof(kBuffers) / sizeof(kBuffers[0]);
 }  // namespace
 
@@ -35,16 +35,19 @@ void bind_plant(nb::module_& m) {
       .def("__init__",
            [](PlantPeriod* self, std::uintptr_t model, std::uintptr_t data, int n, int steps, int tcp_body,
               bool noisy, bool has_obstacles, const std::vector<std::uintptr_t>& buffers,
-              std::tuple<double, double, double> gains, std::uintptr_t mj_step, std::uintptr_t mj_apply_ft,
-              std::uintptr_t dgemv) {
+              std::tuple<double, double, double> gains, const std::vector<std::uintptr_t>& functions) {
              if (buffers.size() != kCount)
                throw std::invalid_argument("PlantPeriod buffers: " + std::to_string(buffers.size()) +
                                            " addresses, must be " + std::to_string(kCount));
              for (std::size_t i = 0; i < kCount; ++i)
                if (buffers[i] == 0) throw std::invalid_argument(std::string("PlantPeriod buffer ") + kBuffers[i] +
                                                                 " = 0: must be an array's address");
-             if (!model || !data || !mj_step || !mj_apply_ft || !dgemv)
-               throw std::invalid_argument("PlantPeriod: model, data and the functions must be addresses, not 0");
+             if (functions.size() != 3)
+               throw std::invalid_argument("PlantPeriod functions: " + std::to_string(functions.size()) +
+                                           " addresses, must be 3 (mj_step, mj_applyFT, dgemv)");
+             for (auto f : functions)
+               if (!f) throw std::invalid_argument("PlantPeriod: a function address is 0");
+             if (!model || !data) throw std::invalid_argument("PlantPeriod: model and data must be addresses, not 0");
              if (n < 1 || steps < 1) throw std::invalid_argument("PlantPeriod: n and steps must be >= 1");
              const auto& a = buffers;
              PlantBuffers b{at<const double>(a[0]),  at<const double>(a[1]),  at<const double>(a[2]),
@@ -54,20 +57,23 @@ void bind_plant(nb::module_& m) {
                             at<double>(a[9]),        at<double>(a[10]),       at<double>(a[11]),
                             at<double>(a[12]),       at<double>(a[13]),       at<double>(a[14]),
                             at<double>(a[15]),       at<const double>(a[16]), at<double>(a[17]),
-                            at<double>(a[18]),       at<double>(a[19]),       at<const uint8_t>(a[20])};
+                            at<double>(a[18]),       at<double>(a[19]),       at<const uint8_t>(a[20]),
+                            at<const double>(a[21]), at<const double>(a[22])};
+             const Functions f{reinterpret_cast<MjStepFn>(functions[0]), reinterpret_cast<MjApplyFTFn>(functions[1]),
+                               reinterpret_cast<DgemvFn>(functions[2])};
              new (self) PlantPeriod(at<const mjModel>(model), at<mjData>(data), n, steps, tcp_body, noisy,
-                                    has_obstacles, b, at<void(const mjModel*, mjData*)>(mj_step),
-                                    reinterpret_cast<MjApplyFTFn>(mj_apply_ft), reinterpret_cast<DgemvFn>(dgemv));
+                                    has_obstacles, b, f);
            },
            "model"_a, "data"_a, "n"_a, "steps"_a, "tcp_body"_a, "noisy"_a, "has_obstacles"_a, "buffers"_a,
-           "gains"_a, "mj_step"_a, "mj_apply_ft"_a, "dgemv"_a)
+           "gains"_a, "functions"_a)
       .def("run",
            [](PlantPeriod& self, std::uintptr_t wrenches, std::uintptr_t reset, std::uintptr_t B,
-              std::uintptr_t tau_ff, std::uintptr_t integral, double t_ref, std::uintptr_t noise, bool disturbed) {
+              std::uintptr_t tau_ff, std::uintptr_t integral, double t_ref, int prepared, std::uintptr_t noise,
+              bool disturbed) {
              const PeriodResult r = self.run(at<const double>(wrenches), at<const uint8_t>(reset),
                                              at<const double>(B), at<const double>(tau_ff), at<double>(integral),
-                                             t_ref, at<const double>(noise), disturbed);
-             return std::make_tuple(r.contact_steps, r.last_contacts, r.next, r.pushing);
+                                             t_ref, prepared, at<const double>(noise), disturbed);
+             return std::make_tuple(r.contact_steps, r.last_contacts, r.next, r.pushing, r.state_ok);
            },
-           "wrenches"_a, "reset"_a, "B"_a, "tau_ff"_a, "integral"_a, "t_ref"_a, "noise"_a, "disturbed"_a);
+           "wrenches"_a, "reset"_a, "B"_a, "tau_ff"_a, "integral"_a, "t_ref"_a, "prepared"_a, "noise"_a, "disturbed"_a);
 }

@@ -20,10 +20,9 @@ inline double np_maximum(double a, double b) { return (std::isnan(a) || a > b) ?
 }  // namespace
 
 PlantPeriod::PlantPeriod(const mjModel* m, mjData* d, int n, int steps, int tcp_body, bool noisy,
-                         bool has_obstacles, const PlantBuffers& buffers, MjStepFn step, MjApplyFTFn apply_ft,
-                         DgemvFn dgemv)
+                         bool has_obstacles, const PlantBuffers& buffers, const Functions& functions)
     : m_(m), d_(d), n_(n), steps_(steps), tcp_body_(tcp_body), noisy_(noisy), has_obstacles_(has_obstacles),
-      b_(buffers), step_(step), apply_ft_(apply_ft), dgemv_(dgemv),
+      b_(buffers), f_(functions),
       pos_(n), vel_(n), error_(n), acc_(n), following_(n), clipped_(n) {}
 
 // JointServo.torque at time t into ctrl, advancing the integral.
@@ -32,7 +31,7 @@ void PlantPeriod::torque(double t, double t_ref, const double* B, const double* 
   const double lag = t - t_ref;
   const double* pos;
   const double* vel;
-  if (next_ < steps_ && lag == b_.lags[next_]) {
+  if (next_ < prepared_ && lag == b_.lags[next_]) {
     pos = b_.table + next_ * n;
     vel = b_.table + (steps_ + next_) * n;
     ++next_;
@@ -56,7 +55,7 @@ void PlantPeriod::torque(double t, double t_ref, const double* B, const double* 
     following_[j] = e[j] * b_.ki_dt + integral[j];
   }
   double* out = b_.ctrl;
-  dgemv_(kRowMajor, kNoTrans, n, n, 1.0, B, n, acc_.data(), 1, 0.0, out, 1);
+  f_.dgemv(kRowMajor, kNoTrans, n, n, 1.0, B, n, acc_.data(), 1, 0.0, out, 1);
   bool clipped = false;
   for (int j = 0; j < n; ++j) {
     out[j] = out[j] + tau_ff[j];
@@ -77,7 +76,8 @@ void PlantPeriod::torque(double t, double t_ref, const double* B, const double* 
 }
 
 PeriodResult PlantPeriod::run(const double* wrenches, const uint8_t* reset, const double* B, const double* tau_ff,
-                              double* integral, double t_ref, const double* noise, bool disturbed) {
+                              double* integral, double t_ref, int prepared, const double* noise,
+                              bool disturbed) {
   const int n = n_;
   const int last = steps_ - 1;
   const double* force = b_.wrench;
@@ -85,6 +85,7 @@ PeriodResult PlantPeriod::run(const double* wrenches, const uint8_t* reset, cons
   PeriodResult result;
   bool pushing = false;
   next_ = 0;
+  prepared_ = prepared < steps_ ? prepared : steps_;
   for (int sub = 0; sub < steps_; ++sub) {
     if (reset[sub]) {  // Plant.set_wrench
       pushing = false;
@@ -102,12 +103,12 @@ PeriodResult PlantPeriod::run(const double* wrenches, const uint8_t* reset, cons
     if (measure || !noisy_) std::memcpy(b_.tau_cmd, b_.ctrl, n * sizeof(double));
     if (pushing || disturbed) {
       std::memset(d_->qfrc_applied, 0, m_->nv * sizeof(mjtNum));
-      if (pushing) apply_ft_(m_, d_, force, moment, d_->xpos + 3 * tcp_body_, tcp_body_, d_->qfrc_applied);
+      if (pushing) f_.apply_ft(m_, d_, force, moment, d_->xpos + 3 * tcp_body_, tcp_body_, d_->qfrc_applied);
       if (disturbed)
         for (int j = 0; j < n; ++j) b_.applied[j] += b_.joint_torque[j];
       std::memcpy(b_.tau_ext_true, b_.applied, n * sizeof(double));
     }
-    step_(m_, d_);
+    f_.step(m_, d_);
     if (noisy_ && measure) {
       const double* k = noise + sub * 3 * n;
       for (int j = 0; j < n; ++j) {
@@ -128,6 +129,11 @@ PeriodResult PlantPeriod::run(const double* wrenches, const uint8_t* reset, cons
     result.contact_steps += contacts > 0;
     result.last_contacts = contacts;
   }
+  bool ok = true;
+  for (int j = 0; j < n; ++j)
+    ok = ok && std::fabs(b_.qpos[j]) <= b_.state_bound[j] && std::fabs(b_.qvel[j]) <= b_.state_bound[n + j] &&
+         std::fabs(b_.qacc[j]) <= b_.state_bound[2 * n + j];
+  result.state_ok = ok;
   result.next = next_;
   result.pushing = pushing;
   return result;

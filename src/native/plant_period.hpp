@@ -47,6 +47,14 @@ struct PlantBuffers {
   double* qd_meas;
   double* tau_meas;
   const uint8_t* obstacle_geom;  // (ngeom,) 1 for an obstacle's geom
+  const double* qacc;     // the joints' view of qacc
+  const double* state_bound;  // (3 n,) bounds of |q|, |qd|, |qdd| (SimRobot._check_stability)
+};
+
+struct Functions {  // of the loaded libraries
+  MjStepFn step;
+  MjApplyFTFn apply_ft;
+  DgemvFn dgemv;
 };
 
 struct PeriodResult {
@@ -54,20 +62,22 @@ struct PeriodResult {
   int last_contacts = 0;   // the contacts after the last step
   int next = 0;            // the servo's next table row
   bool pushing = false;    // the last wrench is not zero
+  bool state_ok = false;   // every |q|, |qd|, |qdd| within state_bound after the last step
 };
 
 class PlantPeriod {
  public:
   PlantPeriod(const mjModel* m, mjData* d, int n, int steps, int tcp_body, bool noisy, bool has_obstacles,
-              const PlantBuffers& buffers, MjStepFn step, MjApplyFTFn apply_ft, DgemvFn dgemv);
+              const PlantBuffers& buffers, const Functions& functions);
 
   // The period's `steps` plant steps. wrenches (steps, 6) [N, N m]: the push at each step;
   // reset (steps,): whether the push was set anew before that step (Plant.set_wrench);
   // B (n, n) C order and tau_ff (n,): the servo's nominal inertia and feed-forward;
   // integral (n,): the servo's integral [rad/s^2], advanced in place; t_ref [s]: the reference's
-  // time; noise (steps, 3, n) or null: the noise of the steps; disturbed: joint_torque is not zero.
+  // time; prepared: the servo's table rows that hold (JointServo._lags); noise (steps, 3, n): the
+  // noise of the steps (noisy plant); disturbed: joint_torque is not zero.
   PeriodResult run(const double* wrenches, const uint8_t* reset, const double* B, const double* tau_ff,
-                   double* integral, double t_ref, const double* noise, bool disturbed);
+                   double* integral, double t_ref, int prepared, const double* noise, bool disturbed);
 
  private:
   void torque(double t, double t_ref, const double* B, const double* tau_ff, double* integral);
@@ -77,10 +87,8 @@ class PlantPeriod {
   int n_, steps_, tcp_body_;
   bool noisy_, has_obstacles_;
   PlantBuffers b_;
-  MjStepFn step_;
-  MjApplyFTFn apply_ft_;
-  DgemvFn dgemv_;
-  int next_ = 0;
+  Functions f_;
+  int next_ = 0, prepared_ = 0;
   std::vector<double> pos_, vel_, error_, acc_, following_, clipped_;
 };
 

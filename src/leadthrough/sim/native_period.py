@@ -62,9 +62,11 @@ def _address(a: np.ndarray) -> int:
 
 
 class NativePeriod:
-    """One SimRobot's compiled period: ``run(t_start)`` does what the Python loop of
+    """One SimRobot's compiled period: ``run()`` does what the Python loop of
     :meth:`SimRobot.write` does after the references are set, and returns the number of steps
-    that ended in contact; ``applies()`` says whether it may run this period."""
+    that ended in contact and whether every |q|, |qd|, |qdd| is within the bounds of
+    :meth:`SimRobot._check_stability`'s quick pass; ``applies()`` says whether it may run this
+    period."""
 
     def __init__(self, cls, functions, robot):
         plant, servo = robot.plant, robot.plant.servo
@@ -84,20 +86,22 @@ class NativePeriod:
                       plant._qpos_view, plant._qvel_view, plant._ctrl_view, plant._applied_view,
                       plant._tau_cmd, sample.tau_ext_true, plant._wrench, plant._joint_torque,
                       sample.q if noisy else plant._tau_cmd, sample.qd if noisy else plant._tau_cmd,
-                      sample.tau if noisy else plant._tau_cmd, obstacle]
+                      sample.tau if noisy else plant._tau_cmd, obstacle, plant._qacc_view, robot._state_bound]
         buffers = [_address(a) for a in self._keep]
         # the servo's two integral rows, used in turn (JointServo.torque)
         self._integrals = {id(b[2]): _address(b[2]) for b in servo._buffers}
-        step, apply_ft, dgemv = functions
         self._period = cls(m._address, plant.mj_data._address, n, steps, int(plant.tcp_body), noisy,
                            bool(plant._has_obstacles), buffers,
                            (float(servo._kp[0]), float(servo._gains[0, 0]), float(servo._gains[1, 0])),
-                           step, apply_ft, dgemv)
+                           list(functions))
+        # each period computes its references from the lag (the same bits as the table's,
+        # tests/test_sim_speed.py), here and in the Python loop should a period fall back to it
+        servo.tabulate = False
         self._steps = steps
         self._no_noise = np.zeros((steps, 3, n))
         self._wrench_rows, self._reset_rows = _address(self._wrenches), _address(self._reset)
 
-    def run(self) -> int:
+    def run(self) -> tuple[int, bool]:
         robot, plant, servo, hand = self.robot, self.plant, self.servo, self.robot.hand
         wrenches, reset, tcp = self._wrenches, self._reset, robot._tcp
         # the pushes of the steps, evaluated where the Python loop evaluates them
@@ -115,9 +119,9 @@ class NativePeriod:
             noise = plant._noise[plant._noise_index:]
         else:
             noise = self._no_noise
-        contact_steps, last_contacts, nxt, pushing = self._period.run(
+        contact_steps, last_contacts, nxt, pushing, state_ok = self._period.run(
             self._wrench_rows, self._reset_rows, _address(B), _address(tau_ff), self._integrals[id(servo.integral)],
-            servo.t_ref, _address(noise), plant._disturbed)
+            servo.t_ref, len(servo._lags), _address(noise), plant._disturbed)
         servo._next = nxt
         plant._pushing = pushing
         if plant._noisy:
@@ -125,14 +129,14 @@ class NativePeriod:
         sample = plant._sample
         sample.t = plant.mj_data.time
         sample.contacts = last_contacts
-        return contact_steps
+        return contact_steps, state_ok
 
     def applies(self) -> bool:
         """The period can run compiled: the noise block holds its steps, the servo's matrices
         are C-ordered float64 (numpy's dot would call another BLAS path otherwise), no step
-        is marked to skip its measurement already."""
+        is marked to skip its measurement already, nobody replaced the plant's step."""
         plant, servo = self.plant, self.servo
-        if (plant._skip_measurement or not isinstance(self.robot.hand, ScriptedOperator)
+        if (plant._skip_measurement or "step" in plant.__dict__ or not isinstance(self.robot.hand, ScriptedOperator)
                 or servo._table is not self._keep[0] or id(servo.integral) not in self._integrals):
             return False
         if plant._noisy and plant._noise_index + self._steps > plant._noise.shape[0]:

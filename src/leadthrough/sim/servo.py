@@ -52,6 +52,8 @@ class JointServo:
     ``t, t + dt, ...`` that the simulator will reach, are computed once per reference (one
     vectorised pass, the same arithmetic element by element), so a period's :meth:`torque`
     only closes the loops; a period at any other time computes its reference itself.
+    ``tabulate = False``: no table, every period computes its reference (the same bits; the
+    compiled plant period, sim/native_period.py, does so).
     """
 
     def __init__(self, model: RobotModel, bandwidth_hz: float, dt: float, steps_ahead: int = 1):
@@ -87,6 +89,7 @@ class JointServo:
         self._ff = np.zeros(n)
         self._pin_data = model.new_data()  # the servo's own Pinocchio workspace
         self.steps_ahead = steps_ahead
+        self.tabulate = True
 
     @property
     def steps_ahead(self) -> int:
@@ -131,7 +134,11 @@ class JointServo:
             self.qdd_ref[:] = qdd_ref
             np.matmul(self.B_ref, self.qdd_ref, out=self._ff)
             self.tau_ff += self._ff
-        self._prepare(t)
+        if self.tabulate:
+            self._prepare(t)
+        else:
+            self._lags = []
+            self._next = 0
 
     def _prepare(self, t: float) -> None:
         """The interpolated references at the next ``steps_ahead`` servo times t, t + dt, ...

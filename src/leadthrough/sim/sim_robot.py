@@ -194,11 +194,11 @@ class SimRobot(RobotInterface):
         t_start = plant.time
         native = self._native_period
         if native is not None and native.applies():
-            self.truth.contacts = native.run()
+            self.truth.contacts, state_ok = native.run()
         else:
-            self.truth.contacts = self._steps(hand)
+            self.truth.contacts, state_ok = self._steps(hand), None
         if self.fault is None:
-            self._check_stability(t_start)
+            self._check_stability(t_start, state_ok)
 
     def _steps(self, hand) -> int:
         """The plant steps of the period (the specification of NativePeriod.run); returns how
@@ -246,17 +246,20 @@ class SimRobot(RobotInterface):
         q += self.period * (qd + 0.5 * self.period * qdd)
         qd += self.period * qdd
 
-    def _check_stability(self, t_start: float) -> None:
-        """Set ``fault`` if the last period's simulation went wrong (module docstring)."""
+    def _check_stability(self, t_start: float, state_ok: bool | None = None) -> None:
+        """Set ``fault`` if the last period's simulation went wrong (module docstring).
+        ``state_ok``: the quick pass's bounds test, done already (by the compiled period)."""
         plant = self.plant
         # quick pass: no new warning, and every |q| (so their sum is finite), |qd|, |qdd| within
         # the bounds, and the clock right: none of the tests below can fail
         if self._warning_counts.tobytes() == self._counts_at_start:  # no warning of any kind since start()
-            state = self._state
-            np.concatenate(self._state_parts, out=state)
-            np.abs(state, out=state)
-            np.less_equal(state, self._state_bound, out=self._state_ok)
-            if (np.count_nonzero(self._state_ok) == state.size
+            if state_ok is None:
+                state = self._state
+                np.concatenate(self._state_parts, out=state)
+                np.abs(state, out=state)
+                np.less_equal(state, self._state_bound, out=self._state_ok)
+                state_ok = np.count_nonzero(self._state_ok) == state.size
+            if (state_ok
                     and abs(plant.time - (t_start + self.substeps * plant.dt)) <= 0.5 * plant.dt):
                 return
         d = plant.mj_data
