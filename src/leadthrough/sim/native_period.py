@@ -75,7 +75,6 @@ class NativePeriod:
         n = plant.n
         m = plant.mj_model
         self._wrenches = np.zeros((steps, 6))
-        self._reset = np.zeros(steps, dtype=np.uint8)
         obstacle = np.zeros(m.ngeom, dtype=np.uint8)
         obstacle[plant._obstacle_geoms] = 1
         sample = plant._sample
@@ -99,29 +98,44 @@ class NativePeriod:
         servo.tabulate = False
         self._steps = steps
         self._no_noise = np.zeros((steps, 3, n))
-        self._wrench_rows, self._reset_rows = _address(self._wrenches), _address(self._reset)
+        self._no_noise_row = _address(self._no_noise)
+        self._wrench_rows = _address(self._wrenches)
+        # reset patterns: the push is set anew before the first m steps (m = 1..steps: while it ramps)
+        self._patterns = np.tril(np.ones((steps, steps), dtype=np.uint8))
+        self._pattern_rows = [_address(self._patterns[m]) for m in range(steps)]
+        # the servo's B and feed-forward of the period, copied (an array's address costs more)
+        self._B, self._tau_ff = np.zeros((n, n)), np.zeros(n)
+        self._B_row, self._tau_ff_row = _address(self._B), _address(self._tau_ff)
+        self._noise_of = (None, 0)  # (the plant's noise block, its address)
 
     def run(self) -> tuple[int, bool]:
         robot, plant, servo, hand = self.robot, self.plant, self.servo, self.robot.hand
-        wrenches, reset, tcp = self._wrenches, self._reset, robot._tcp
-        # the pushes of the steps, evaluated where the Python loop evaluates them
+        wrenches, tcp = self._wrenches, robot._tcp
+        # the pushes of the steps, evaluated where the Python loop evaluates them: at the first
+        # step, and at the following ones while the push ramps
         t = plant.mj_data.time
         dt = plant.mj_model.opt.timestep
-        for sub in range(self._steps):
-            if sub == 0 or hand.ramping:
-                wrenches[sub] = hand.at(t, tcp)
-                reset[sub] = 1
-            else:
-                reset[sub] = 0
+        wrenches[0] = hand.at(t, tcp)
+        evaluated = 1
+        while evaluated < self._steps and hand.ramping:
             t = t + dt
-        B, tau_ff = servo.B_ref, servo.tau_ff
+            wrenches[evaluated] = hand.at(t, tcp)
+            evaluated += 1
+        self._B[:] = servo.B_ref
+        self._tau_ff[:] = servo.tau_ff
+        noise = 0
         if plant._noisy:
-            noise = plant._noise[plant._noise_index:]
+            block, noise = self._noise_of
+            if block is not plant._noise:
+                block = plant._noise
+                noise = _address(block)
+                self._noise_of = (block, noise)
+            noise += plant._noise_index * block.strides[0]
         else:
-            noise = self._no_noise
+            noise = self._no_noise_row
         contact_steps, last_contacts, nxt, pushing, state_ok = self._period.run(
-            self._wrench_rows, self._reset_rows, _address(B), _address(tau_ff), self._integrals[id(servo.integral)],
-            servo.t_ref, len(servo._lags), _address(noise), plant._disturbed)
+            self._wrench_rows, self._pattern_rows[evaluated - 1], self._B_row, self._tau_ff_row,
+            self._integrals[id(servo.integral)], servo.t_ref, len(servo._lags), noise, plant._disturbed)
         servo._next = nxt
         plant._pushing = pushing
         if plant._noisy:
