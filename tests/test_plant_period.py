@@ -45,8 +45,9 @@ def _state(robot):
     s = plant._sample
     arrays = [d.qpos, d.qvel, d.qacc, d.ctrl, d.qfrc_applied, d.act, plant._tau_cmd, plant._wrench, servo.integral,
               s.q, s.qd, s.tau, s.q_true, s.qd_true, s.tau_ext_true, robot.truth.q, robot.truth.qd,
-              robot.truth.tcp_position, robot.truth.tcp_twist, robot.truth.wrench]
-    scalars = (d.time, s.t, s.contacts, robot.truth.contacts, bool(plant._pushing), plant._noise_index,
+              robot.truth.tcp_position, robot.truth.tcp_rotation, robot.truth.tcp_twist, robot.truth.wrench, d.xpos,
+              d.xmat, d.cvel]
+    scalars = (d.time, plant._synced_time, s.t, s.contacts, robot.truth.contacts, bool(plant._pushing), plant._noise_index,
                robot.fault)
     return b"".join(np.ascontiguousarray(a).tobytes() for a in arrays), repr(scalars)
 

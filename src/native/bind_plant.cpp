@@ -42,9 +42,10 @@ void bind_plant(nb::module_& m) {
              for (std::size_t i = 0; i < kCount; ++i)
                if (buffers[i] == 0) throw std::invalid_argument(std::string("PlantPeriod buffer ") + kBuffers[i] +
                                                                 " = 0: must be an array's address");
-             if (functions.size() != 3)
+             if (functions.size() != 7)
                throw std::invalid_argument("PlantPeriod functions: " + std::to_string(functions.size()) +
-                                           " addresses, must be 3 (mj_step, mj_applyFT, dgemv)");
+                                           " addresses, must be 7 (mj_step, mj_applyFT, dgemv, mj_kinematics, "
+                                           "mj_comPos, mj_comVel, mj_objectVelocity)");
              for (auto f : functions)
                if (!f) throw std::invalid_argument("PlantPeriod: a function address is 0");
              if (!model || !data) throw std::invalid_argument("PlantPeriod: model and data must be addresses, not 0");
@@ -60,7 +61,9 @@ void bind_plant(nb::module_& m) {
                             at<double>(a[18]),       at<double>(a[19]),       at<const uint8_t>(a[20]),
                             at<const double>(a[21]), at<const double>(a[22])};
              const Functions f{reinterpret_cast<MjStepFn>(functions[0]), reinterpret_cast<MjApplyFTFn>(functions[1]),
-                               reinterpret_cast<DgemvFn>(functions[2])};
+                               reinterpret_cast<DgemvFn>(functions[2]), reinterpret_cast<MjFn>(functions[3]),
+                               reinterpret_cast<MjFn>(functions[4]), reinterpret_cast<MjFn>(functions[5]),
+                               reinterpret_cast<MjObjectVelocityFn>(functions[6])};
              new (self) PlantPeriod(at<const mjModel>(model), at<mjData>(data), n, steps, tcp_body, noisy,
                                     has_obstacles, b, f);
            },
@@ -75,5 +78,12 @@ void bind_plant(nb::module_& m) {
                                              t_ref, prepared, at<const double>(noise), disturbed);
              return std::make_tuple(r.contact_steps, r.last_contacts, r.next, r.pushing, r.state_ok);
            },
-           "wrenches"_a, "reset"_a, "B"_a, "tau_ff"_a, "integral"_a, "t_ref"_a, "prepared"_a, "noise"_a, "disturbed"_a);
+           "wrenches"_a, "reset"_a, "B"_a, "tau_ff"_a, "integral"_a, "t_ref"_a, "prepared"_a, "noise"_a, "disturbed"_a)
+      .def(
+          "tcp_state",
+          [](PlantPeriod& self, double synced_time, std::uintptr_t position, std::uintptr_t rotation,
+             std::uintptr_t twist) {
+            return self.tcp_state(synced_time, at<double>(position), at<double>(rotation), at<double>(twist));
+          },
+          "synced_time"_a, "position"_a, "rotation"_a, "twist"_a);
 }

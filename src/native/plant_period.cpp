@@ -139,4 +139,19 @@ PeriodResult PlantPeriod::run(const double* wrenches, const uint8_t* reset, cons
   return result;
 }
 
+double PlantPeriod::tcp_state(double synced_time, double* position, double* rotation, double* twist) {
+  if (synced_time != d_->time) {
+    f_.kinematics(m_, d_);
+    f_.com_pos(m_, d_);
+    f_.com_vel(m_, d_);
+  }
+  std::memcpy(position, d_->xpos + 3 * tcp_body_, 3 * sizeof(double));
+  std::memcpy(rotation, d_->xmat + 9 * tcp_body_, 9 * sizeof(double));
+  mjtNum velocity[6];  // (angular, linear)
+  f_.object_velocity(m_, d_, mjOBJ_BODY, tcp_body_, velocity, 0);
+  std::memcpy(twist, velocity + 3, 3 * sizeof(double));
+  std::memcpy(twist + 3, velocity, 3 * sizeof(double));
+  return d_->time;
+}
+
 }  // namespace leadthrough

@@ -51,10 +51,15 @@ struct PlantBuffers {
   const double* state_bound;  // (3 n,) bounds of |q|, |qd|, |qdd| (SimRobot._check_stability)
 };
 
+using MjFn = void (*)(const mjModel*, mjData*);  // mj_kinematics, mj_comPos, mj_comVel
+using MjObjectVelocityFn = void (*)(const mjModel*, const mjData*, int, int, mjtNum*, int);
+
 struct Functions {  // of the loaded libraries
   MjStepFn step;
   MjApplyFTFn apply_ft;
   DgemvFn dgemv;
+  MjFn kinematics, com_pos, com_vel;
+  MjObjectVelocityFn object_velocity;
 };
 
 struct PeriodResult {
@@ -78,6 +83,11 @@ class PlantPeriod {
   // noise of the steps (noisy plant); disturbed: joint_torque is not zero.
   PeriodResult run(const double* wrenches, const uint8_t* reset, const double* B, const double* tau_ff,
                    double* integral, double t_ref, int prepared, const double* noise, bool disturbed);
+
+  // Plant.tcp_pose_into and tcp_twist_into: the bodies' kinematics of the current state unless
+  // synced_time [s] is the current time (Plant._sync_kinematics), then the TCP's position [m],
+  // rotation matrix (row-major) and twist (linear [m/s], angular [rad/s]); returns the time synced.
+  double tcp_state(double synced_time, double* position, double* rotation, double* twist);
 
  private:
   void torque(double t, double t_ref, const double* B, const double* tau_ff, double* integral);

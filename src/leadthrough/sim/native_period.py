@@ -25,8 +25,9 @@ from .hand import ScriptedOperator
 
 
 @lru_cache(maxsize=1)
-def _functions() -> tuple[int, int, int] | None:
-    """Addresses of mj_step, mj_applyFT and numpy's cblas_dgemv, or None."""
+def _functions() -> tuple[int, ...] | None:
+    """Addresses of mj_step, mj_applyFT, numpy's cblas_dgemv, mj_kinematics, mj_comPos,
+    mj_comVel and mj_objectVelocity, or None."""
     libs = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
     blas = glob.glob(os.path.join(libs, "libscipy_openblas64_*.so"))
     mj = glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
@@ -35,12 +36,11 @@ def _functions() -> tuple[int, int, int] | None:
     try:
         blas_lib = ctypes.CDLL(blas[0], mode=os.RTLD_NOLOAD | os.RTLD_LAZY)  # numpy's, already loaded
         mj_lib = ctypes.CDLL(sorted(mj)[0], mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
-        dgemv = blas_lib.scipy_cblas_dgemv64_
-        step, apply_ft = mj_lib.mj_step, mj_lib.mj_applyFT
+        functions = (mj_lib.mj_step, mj_lib.mj_applyFT, blas_lib.scipy_cblas_dgemv64_, mj_lib.mj_kinematics,
+                     mj_lib.mj_comPos, mj_lib.mj_comVel, mj_lib.mj_objectVelocity)
     except (OSError, AttributeError):
         return None
-    address = lambda f: ctypes.cast(f, ctypes.c_void_p).value  # noqa: E731
-    return address(step), address(apply_ft), address(dgemv)
+    return tuple(ctypes.cast(f, ctypes.c_void_p).value for f in functions)
 
 
 def _native_class():
@@ -107,6 +107,10 @@ class NativePeriod:
         self._B, self._tau_ff = np.zeros((n, n)), np.zeros(n)
         self._B_row, self._tau_ff_row = _address(self._B), _address(self._tau_ff)
         self._noise_of = (None, 0)  # (the plant's noise block, its address)
+        truth = robot.truth
+        self._truth = (truth.tcp_position, truth.tcp_rotation, truth.tcp_twist)
+        self._truth_rows = tuple(_address(a) for a in self._truth)
+        self._hand = robot.hand
 
     def run(self) -> tuple[int, bool]:
         robot, plant, servo, hand = self.robot, self.plant, self.servo, self.robot.hand
@@ -145,19 +149,30 @@ class NativePeriod:
         sample.contacts = last_contacts
         return contact_steps, state_ok
 
+    def tcp_state(self) -> None:
+        """The true TCP pose and twist into the robot's truth, as Plant.tcp_pose_into and
+        Plant.tcp_twist_into compute them."""
+        plant = self.plant
+        plant._synced_time = self._period.tcp_state(plant._synced_time, *self._truth_rows)
+
+    def reads_truth(self) -> bool:
+        """tcp_state may fill the robot's truth (its arrays are the ones handed over)."""
+        truth = self.robot.truth
+        return (truth.tcp_position is self._truth[0] and truth.tcp_rotation is self._truth[1]
+                and truth.tcp_twist is self._truth[2])
+
     def applies(self) -> bool:
-        """The period can run compiled: the noise block holds its steps, the servo's matrices
-        are C-ordered float64 (numpy's dot would call another BLAS path otherwise), no step
-        is marked to skip its measurement already, nobody replaced the plant's step."""
+        """The period can run compiled: the noise block holds its steps, the servo's B is
+        C-ordered, no step is marked to skip its measurement already, nobody replaced the
+        plant's step, the hand or the servo's buffers."""
         plant, servo = self.plant, self.servo
-        if (plant._skip_measurement or "step" in plant.__dict__ or not isinstance(self.robot.hand, ScriptedOperator)
+        if (plant._skip_measurement or "step" in plant.__dict__ or self.robot.hand is not self._hand
                 or servo._table is not self._keep[0] or id(servo.integral) not in self._integrals):
             return False
         if plant._noisy and plant._noise_index + self._steps > plant._noise.shape[0]:
             return False
-        B, ff = servo.B_ref, servo.tau_ff
-        return (B.dtype == np.float64 and B.flags.c_contiguous and ff.dtype == np.float64
-                and ff.flags.c_contiguous and servo.integral.flags.c_contiguous)
+        # (numpy's dot calls the column-major dgemv on another layout; pin.crba's B is C-ordered)
+        return servo.B_ref.flags.c_contiguous
 
 
 def plant_period(robot) -> NativePeriod | None:

@@ -151,14 +151,18 @@ class SimRobot(RobotInterface):
     def read(self) -> Measurement | None:
         plant, hand, truth, meas = self.plant, self.hand, self.truth, self.measurement
         t = plant.time
-        plant.tcp_pose_into(truth.tcp_position, truth.tcp_rotation)
+        native = self._native_period
+        if native is not None and native.reads_truth():  # the TCP's pose and twist in one call
+            native.tcp_state()
+        else:
+            plant.tcp_pose_into(truth.tcp_position, truth.tcp_rotation)
+            plant.tcp_twist_into(truth.tcp_twist)
         self._tcp[:] = truth.tcp_position
         wrench = hand.at(t, self._tcp)
         sample = plant._sample
         truth.t = t
         truth.q[:] = sample.q_true
         truth.qd[:] = sample.qd_true
-        plant.tcp_twist_into(truth.tcp_twist)
         truth.wrench[:] = wrench
         truth.min_distance = self.distances.measure(t, sample.qd_true)
         truth.segment = hand.segment
