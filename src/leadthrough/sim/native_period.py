@@ -119,7 +119,8 @@ class NativePeriod:
         # step, and at the following ones while the push ramps
         t = plant.mj_data.time
         dt = plant.mj_model.opt.timestep
-        wrenches[0] = hand.at(t, tcp)
+        # (read() evaluated the hand at this time and TCP already: the same call again is the same)
+        wrenches[0] = hand.wrench if robot._hand_time == t else hand.at(t, tcp)
         evaluated = 1
         while evaluated < self._steps and hand.ramping:
             t = t + dt

@@ -74,6 +74,7 @@ class SimRobot(RobotInterface):
         self.measurement = Measurement.zeros(n)
         self._k = 0
         self._tcp = np.zeros(3)
+        self._hand_time = math.nan  # [s] when read() last evaluated the hand
         self._q_hold = self.q0.copy()
         self._qd_hold = np.zeros(n)  # [rad/s] the reference velocity where the last command ended
         self._qdd_max = np.asarray(model.qdd_max, dtype=float)
@@ -136,6 +137,7 @@ class SimRobot(RobotInterface):
         """Place the robot at q0 (at rest, held there); the first sample is the exact pose."""
         self.plant.reset(self.q0)
         self.hand.reset()
+        self._hand_time = math.nan
         self.fault = None
         self._events.clear()
         self._warned = [self.plant.mj_data.warning[w].number for w in _WARNINGS]
@@ -159,6 +161,7 @@ class SimRobot(RobotInterface):
             plant.tcp_twist_into(truth.tcp_twist)
         self._tcp[:] = truth.tcp_position
         wrench = hand.at(t, self._tcp)
+        self._hand_time = t  # (the period's first step, at this time, needs no new evaluation)
         sample = plant._sample
         truth.t = t
         truth.q[:] = sample.q_true
