@@ -1,14 +1,15 @@
 """The compiled plant period: the servo and MuJoCo steps of one control period in one call.
 
-:meth:`SimRobot.write`'s loop over the plant steps of a period (``Plant.step``, with the servo
-of :class:`~leadthrough.sim.servo.JointServo` and the pushes of ``Plant.set_wrench``) is the
-specification; ``leadthrough._native.PlantPeriod`` computes the same bits (tests/test_plant_period.py)
-without a Python call per step. It works on the Python objects' own buffers, by address:
-mjModel and mjData, the servo's reference table and the plant's views, and calls MuJoCo's
-``mj_step`` / ``mj_applyFT`` and the BLAS ``dgemv`` that numpy's ``dot`` uses, from the
-libraries already loaded. :func:`plant_period` returns None where it does not apply (no
-compiled core, another MuJoCo than the one it was built for, another BLAS), and the Python
-loop runs.
+:meth:`SimRobot.write`'s loop over the plant steps of a period (:meth:`SimRobot._steps`:
+``Plant.step`` with the servo of :class:`~leadthrough.sim.servo.JointServo`, the pushes of
+``Plant.set_wrench``) is the specification; ``leadthrough._native.PlantPeriod`` computes the
+same bits (tests/test_plant_period.py) without a Python call per step, and the true TCP pose
+and twist that :meth:`SimRobot.read` takes (``Plant.tcp_pose_into``, ``tcp_twist_into``). It
+works on the Python objects' own buffers, by address (mjModel and mjData, the servo's and the
+plant's arrays), and calls MuJoCo's functions and the BLAS ``dgemv`` that numpy's ``dot``
+calls, from the libraries already loaded. :func:`plant_period` returns None where it does
+not apply (no compiled core, another MuJoCo than the one it was built for, no numpy wheel's
+OpenBLAS, an operator other than the scripted one), and the Python code runs.
 """
 
 from __future__ import annotations
