@@ -35,17 +35,17 @@ void bind_plant(nb::module_& m) {
       .def("__init__",
            [](PlantPeriod* self, std::uintptr_t model, std::uintptr_t data, int n, int steps, int tcp_body,
               bool noisy, bool has_obstacles, const std::vector<std::uintptr_t>& buffers,
-              std::tuple<double, double, double> gains, const std::vector<std::uintptr_t>& functions) {
+              std::tuple<double, double, double, double> gains, const std::vector<std::uintptr_t>& functions) {
              if (buffers.size() != kCount)
                throw std::invalid_argument("PlantPeriod buffers: " + std::to_string(buffers.size()) +
                                            " addresses, must be " + std::to_string(kCount));
              for (std::size_t i = 0; i < kCount; ++i)
                if (buffers[i] == 0) throw std::invalid_argument(std::string("PlantPeriod buffer ") + kBuffers[i] +
                                                                 " = 0: must be an array's address");
-             if (functions.size() != 7)
+             if (functions.size() != 8)
                throw std::invalid_argument("PlantPeriod functions: " + std::to_string(functions.size()) +
-                                           " addresses, must be 7 (mj_step, mj_applyFT, dgemv, mj_kinematics, "
-                                           "mj_comPos, mj_comVel, mj_objectVelocity)");
+                                           " addresses, must be 8 (mj_step, mj_applyFT, dgemv, dgesv, "
+                                           "mj_kinematics, mj_comPos, mj_comVel, mj_objectVelocity)");
              for (auto f : functions)
                if (!f) throw std::invalid_argument("PlantPeriod: a function address is 0");
              if (!model || !data) throw std::invalid_argument("PlantPeriod: model and data must be addresses, not 0");
@@ -55,15 +55,16 @@ void bind_plant(nb::module_& m) {
                             at<const double>(a[3]),  at<const double>(a[4]),  at<const double>(a[5]),
                             at<const double>(a[6]),  at<const double>(a[7]),  at<const double>(a[8]),
                             std::get<0>(gains),      std::get<1>(gains),      std::get<2>(gains),
+                            std::get<3>(gains),
                             at<double>(a[9]),        at<double>(a[10]),       at<double>(a[11]),
                             at<double>(a[12]),       at<double>(a[13]),       at<double>(a[14]),
                             at<double>(a[15]),       at<const double>(a[16]), at<double>(a[17]),
                             at<double>(a[18]),       at<double>(a[19]),       at<const uint8_t>(a[20]),
                             at<const double>(a[21]), at<const double>(a[22])};
              const Functions f{reinterpret_cast<MjStepFn>(functions[0]), reinterpret_cast<MjApplyFTFn>(functions[1]),
-                               reinterpret_cast<DgemvFn>(functions[2]), reinterpret_cast<MjFn>(functions[3]),
+                               reinterpret_cast<DgemvFn>(functions[2]), reinterpret_cast<DgesvFn>(functions[3]),
                                reinterpret_cast<MjFn>(functions[4]), reinterpret_cast<MjFn>(functions[5]),
-                               reinterpret_cast<MjObjectVelocityFn>(functions[6])};
+                               reinterpret_cast<MjFn>(functions[6]), reinterpret_cast<MjObjectVelocityFn>(functions[7])};
              new (self) PlantPeriod(at<const mjModel>(model), at<mjData>(data), n, steps, tcp_body, noisy,
                                     has_obstacles, b, f);
            },

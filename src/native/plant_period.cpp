@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <stdexcept>
 
 namespace leadthrough {
 namespace {
@@ -23,7 +24,7 @@ PlantPeriod::PlantPeriod(const mjModel* m, mjData* d, int n, int steps, int tcp_
                          bool has_obstacles, const PlantBuffers& buffers, const Functions& functions)
     : m_(m), d_(d), n_(n), steps_(steps), tcp_body_(tcp_body), noisy_(noisy), has_obstacles_(has_obstacles),
       b_(buffers), f_(functions),
-      pos_(n), vel_(n), error_(n), acc_(n), following_(n), clipped_(n) {}
+      pos_(n), vel_(n), error_(n), acc_(n), following_(n), clipped_(n), lu_(n * n), delivered_(n), pivots_(n) {}
 
 // JointServo.torque at time t into ctrl, advancing the integral.
 void PlantPeriod::torque(double t, double t_ref, const double* B, const double* tau_ff, double* integral) {
@@ -71,6 +72,19 @@ void PlantPeriod::torque(double t, double t_ref, const double* B, const double* 
     double s = e[j] * b_.ki_dt;
     if ((out[j] > b_.tau_hi[j] && s > 0.0) || (out[j] < b_.tau_lo[j] && s < 0.0)) s = 0.0;
     integral[j] = integral[j] + s;
+  }
+  // back-calculation: np.linalg.solve(B, clipped - tau_ff) as numpy does it (B copied to
+  // column order, LAPACK dgesv), then the integrators track the delivered acceleration
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) lu_[j * n + i] = B[i * n + j];
+    delivered_[i] = clipped_[i] - tau_ff[i];
+  }
+  const int64_t size = n, one = 1;
+  int64_t info = 0;
+  f_.dgesv(&size, &one, lu_.data(), &size, pivots_.data(), delivered_.data(), &size, &info);
+  if (info != 0) throw std::runtime_error("Singular matrix (the servo's B in the back-calculation)");
+  for (int j = 0; j < n; ++j) {
+    integral[j] = integral[j] + b_.back * (delivered_[j] - acc_[j]);
     out[j] = np_maximum(np_minimum(out[j], b_.tau_hi[j]), b_.tau_lo[j]);
   }
 }

@@ -34,6 +34,7 @@ struct PlantBuffers {
   const double* tau_lo;   // [N m] effort limits
   const double* tau_hi;
   double kp, kv, ki_dt;   // [1/s], [1/s], [1/s] (k_i dt)
+  double back;            // [1] k_i / k_v dt, the back-calculation's gain
   // Plant
   double* qpos;           // the joints' views of mjData (contiguous, n)
   double* qvel;
@@ -51,6 +52,9 @@ struct PlantBuffers {
   const double* state_bound;  // (3 n,) bounds of |q|, |qd|, |qdd| (SimRobot._check_stability)
 };
 
+// LAPACK dgesv of an ILP64 OpenBLAS (n, nrhs, A, lda, ipiv, b, ldb, info), Fortran arguments
+using DgesvFn = void (*)(const int64_t*, const int64_t*, double*, const int64_t*, int64_t*, double*, const int64_t*,
+                         int64_t*);
 using MjFn = void (*)(const mjModel*, mjData*);  // mj_kinematics, mj_comPos, mj_comVel
 using MjObjectVelocityFn = void (*)(const mjModel*, const mjData*, int, int, mjtNum*, int);
 
@@ -58,6 +62,7 @@ struct Functions {  // of the loaded libraries
   MjStepFn step;
   MjApplyFTFn apply_ft;
   DgemvFn dgemv;
+  DgesvFn dgesv;
   MjFn kinematics, com_pos, com_vel;
   MjObjectVelocityFn object_velocity;
 };
@@ -99,7 +104,8 @@ class PlantPeriod {
   PlantBuffers b_;
   Functions f_;
   int next_ = 0, prepared_ = 0;
-  std::vector<double> pos_, vel_, error_, acc_, following_, clipped_;
+  std::vector<double> pos_, vel_, error_, acc_, following_, clipped_, lu_, delivered_;
+  std::vector<int64_t> pivots_;
 };
 
 }  // namespace leadthrough

@@ -27,8 +27,8 @@ from .hand import ScriptedOperator
 
 @lru_cache(maxsize=1)
 def _functions() -> tuple[int, ...] | None:
-    """Addresses of mj_step, mj_applyFT, numpy's cblas_dgemv, mj_kinematics, mj_comPos,
-    mj_comVel and mj_objectVelocity, or None."""
+    """Addresses of mj_step, mj_applyFT, numpy's cblas_dgemv and dgesv, mj_kinematics,
+    mj_comPos, mj_comVel and mj_objectVelocity, or None."""
     libs = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
     blas = glob.glob(os.path.join(libs, "libscipy_openblas64_*.so"))
     mj = glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
@@ -37,7 +37,8 @@ def _functions() -> tuple[int, ...] | None:
     try:
         blas_lib = ctypes.CDLL(blas[0], mode=os.RTLD_NOLOAD | os.RTLD_LAZY)  # numpy's, already loaded
         mj_lib = ctypes.CDLL(sorted(mj)[0], mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
-        functions = (mj_lib.mj_step, mj_lib.mj_applyFT, blas_lib.scipy_cblas_dgemv64_, mj_lib.mj_kinematics,
+        functions = (mj_lib.mj_step, mj_lib.mj_applyFT, blas_lib.scipy_cblas_dgemv64_, blas_lib.scipy_dgesv_64_,
+                     mj_lib.mj_kinematics,
                      mj_lib.mj_comPos, mj_lib.mj_comVel, mj_lib.mj_objectVelocity)
     except (OSError, AttributeError):
         return None
@@ -92,7 +93,8 @@ class NativePeriod:
         self._integrals = {id(b[2]): _address(b[2]) for b in servo._buffers}
         self._period = cls(m._address, plant.mj_data._address, n, steps, int(plant.tcp_body), noisy,
                            bool(plant._has_obstacles), buffers,
-                           (float(servo._kp[0]), float(servo._gains[0, 0]), float(servo._gains[1, 0])),
+                           (float(servo._kp[0]), float(servo._gains[0, 0]), float(servo._gains[1, 0]),
+                            servo.ki / servo.kv * servo.dt),
                            list(functions))
         # each period computes its references from the lag (the same bits as the table's,
         # tests/test_sim_speed.py), here and in the Python loop should a period fall back to it
