@@ -33,6 +33,7 @@ from .faults import Fault, FaultInjector
 from .hand import ScriptedOperator
 from .mujoco_model import POINT_OBSTACLE_RADIUS, obstacle_kind
 from .mujoco_warnings import last_message
+from .native_period import plant_period
 from .plant import Plant, PlantConfig
 
 UNSTABLE_SPEED_FACTOR = 20.0  # |qd| above this many times qd_max: the simulation blew up
@@ -73,6 +74,7 @@ class SimRobot(RobotInterface):
         self.measurement = Measurement.zeros(n)
         self._k = 0
         self._tcp = np.zeros(3)
+        self._hand_time = math.nan  # [s] when read() last evaluated the hand
         self._q_hold = self.q0.copy()
         self._qd_hold = np.zeros(n)  # [rad/s] the reference velocity where the last command ended
         self._qdd_max = np.asarray(model.qdd_max, dtype=float)
@@ -101,6 +103,8 @@ class SimRobot(RobotInterface):
         self._state_bound = np.concatenate([np.full(n, _FINITE_SUM_BOUND), self._speed_limit,
                                             self._acceleration_limit])
         self._state_ok = np.zeros(3 * n, dtype=bool)
+        # the period's plant steps compiled (None: the Python loop of _steps), same bits
+        self._native_period = plant_period(self)
 
     def obstacle_clearances(self, q: np.ndarray) -> list[tuple[int, float, str, bool]]:
         """At the pose ``q`` [rad], per obstacle: (index, smallest distance [m] to the plant's
@@ -133,6 +137,7 @@ class SimRobot(RobotInterface):
         """Place the robot at q0 (at rest, held there); the first sample is the exact pose."""
         self.plant.reset(self.q0)
         self.hand.reset()
+        self._hand_time = math.nan
         self.fault = None
         self._events.clear()
         self._warned = [self.plant.mj_data.warning[w].number for w in _WARNINGS]
@@ -148,14 +153,19 @@ class SimRobot(RobotInterface):
     def read(self) -> Measurement | None:
         plant, hand, truth, meas = self.plant, self.hand, self.truth, self.measurement
         t = plant.time
-        plant.tcp_pose_into(truth.tcp_position, truth.tcp_rotation)
+        native = self._native_period
+        if native is not None and native.reads_truth():  # the TCP's pose and twist in one call
+            native.tcp_state()
+        else:
+            plant.tcp_pose_into(truth.tcp_position, truth.tcp_rotation)
+            plant.tcp_twist_into(truth.tcp_twist)
         self._tcp[:] = truth.tcp_position
         wrench = hand.at(t, self._tcp)
+        self._hand_time = t  # (the period's first step, at this time, needs no new evaluation)
         sample = plant._sample
         truth.t = t
         truth.q[:] = sample.q_true
         truth.qd[:] = sample.qd_true
-        plant.tcp_twist_into(truth.tcp_twist)
         truth.wrench[:] = wrench
         truth.min_distance = self.distances.measure(t, sample.qd_true)
         truth.segment = hand.segment
@@ -188,8 +198,20 @@ class SimRobot(RobotInterface):
             plant.set_reference(q_start, qd_start, command.u)
             self._q_hold[:] = command.q_ref
             self._qd_hold[:] = command.qd_ref
-        contacts = 0
         t_start = plant.time
+        native = self._native_period
+        if native is not None and native.applies():
+            self.truth.contacts, state_ok = native.run()
+        else:
+            self.truth.contacts, state_ok = self._steps(hand), None
+        if self.fault is None:
+            self._check_stability(t_start, state_ok)
+
+    def _steps(self, hand) -> int:
+        """The plant steps of the period (the specification of NativePeriod.run); returns how
+        many ended in contact."""
+        plant = self.plant
+        contacts = 0
         last = self.substeps - 1
         for sub in range(self.substeps):
             # the push is evaluated at every plant step while it ramps; between ramps it is constant
@@ -199,9 +221,7 @@ class SimRobot(RobotInterface):
             if sub != last:  # the measured signals are read after the period's last step only
                 plant.skip_measurement()
             contacts += plant.step().contacts > 0
-        self.truth.contacts = contacts
-        if self.fault is None:
-            self._check_stability(t_start)
+        return contacts
 
     def _hold(self) -> None:
         """A period without a command: the reference (q_hold [rad], qd_hold [rad/s], where the
@@ -233,17 +253,20 @@ class SimRobot(RobotInterface):
         q += self.period * (qd + 0.5 * self.period * qdd)
         qd += self.period * qdd
 
-    def _check_stability(self, t_start: float) -> None:
-        """Set ``fault`` if the last period's simulation went wrong (module docstring)."""
+    def _check_stability(self, t_start: float, state_ok: bool | None = None) -> None:
+        """Set ``fault`` if the last period's simulation went wrong (module docstring).
+        ``state_ok``: the quick pass's bounds test, done already (by the compiled period)."""
         plant = self.plant
         # quick pass: no new warning, and every |q| (so their sum is finite), |qd|, |qdd| within
         # the bounds, and the clock right: none of the tests below can fail
         if self._warning_counts.tobytes() == self._counts_at_start:  # no warning of any kind since start()
-            state = self._state
-            np.concatenate(self._state_parts, out=state)
-            np.abs(state, out=state)
-            np.less_equal(state, self._state_bound, out=self._state_ok)
-            if (np.count_nonzero(self._state_ok) == state.size
+            if state_ok is None:
+                state = self._state
+                np.concatenate(self._state_parts, out=state)
+                np.abs(state, out=state)
+                np.less_equal(state, self._state_bound, out=self._state_ok)
+                state_ok = np.count_nonzero(self._state_ok) == state.size
+            if (state_ok
                     and abs(plant.time - (t_start + self.substeps * plant.dt)) <= 0.5 * plant.dt):
                 return
         d = plant.mj_data
