@@ -202,9 +202,16 @@ def u_tolerance(dt: float) -> float:
 def assert_backends_agree(model, scenario, stream, **kwargs):
     py = replay(model, scenario, stream, "python", **kwargs)
     nat = replay(model, scenario, stream, "native", **kwargs)
+    assert_results_agree(py, nat, scenario.controller.dt)
+    return py
+
+
+def assert_results_agree(py, nat, dt: float) -> None:
+    """Two replays' (trace, statuses, events): the same statuses and events, u within
+    :func:`u_tolerance`, every other traced field within 1e-9."""
     u_py, u_nat = py[0]["motion.u"], nat[0]["motion.u"]
-    np.testing.assert_allclose(u_nat, u_py, atol=u_tolerance(scenario.controller.dt), rtol=0.0)
-    nat[0]["motion.u"] = u_py  # every other field (q_ref, qd_ref included) within 1e-9
+    np.testing.assert_allclose(u_nat, u_py, atol=u_tolerance(dt), rtol=0.0)
+    nat = (dict(nat[0], **{"motion.u": u_py}),) + tuple(nat[1:])  # every other field (q_ref, qd_ref included) within 1e-9
     assert first_difference(py[0], nat[0], atol=TOL, rtol=TOL) is None
     assert nat[1] == py[1]
     # the same events in the same order; numbers they carry (a slack, a distance) within 1e-9
@@ -215,7 +222,6 @@ def assert_backends_agree(model, scenario, stream, **kwargs):
                 assert a[key] == pytest.approx(value, abs=TOL, rel=TOL, nan_ok=True), key
             else:
                 assert a[key] == value, key
-    return py
 
 
 # exp3_convex: the convex link geometry's rows are discontinuous in their inputs, and the
@@ -285,6 +291,68 @@ def test_campaign_streams_agree():
         scenario = scenario_from_dict(random_scenario(1500 + seed))
         session, stream = record_stream(scenario)
         assert_backends_agree(session.model, scenario, stream, friction="nominal")
+
+
+# -- resynchronised: every cycle's map, without the closed loop's accumulation ----------------
+def carry_state(py: LeadThroughController, nat: LeadThroughController) -> None:
+    """Copy into ``nat`` the state ``py`` carries into the next cycle that integrates the QP's
+    output: the references (eqs. 28, 29) and the kinematics there, the joint bounds' widened
+    limits (26c), the admittance filters with their start poses (eqs. 10-13, overwritten from
+    the references by eqs. 30, 31), the axis task's start pose (26b). Not copied: the observer
+    (it sees only the measurements), the discrete states (compared, not copied), the QPs' warm
+    starts (an active set) and the axis speed cap's history (w of its last moved cycle, with no
+    setter: it is recomputed every cycle at the copied references, one cycle's rounding)."""
+    ps, ns = py.motion, nat.motion
+    for name in ("q", "qd", "u"):
+        getattr(ns.references, name)[:] = getattr(ps.references, name)
+    ns.bounds.q_lo[:], ns.bounds.q_hi[:] = ps.bounds.q_lo, ps.bounds.q_hi
+    ns.kin.update(ns.references.q, ns.references.qd)
+    nat.task.p0[:], nat.task.R0[:] = py.task.p0, py.task.R0
+    if py.translation.axis is not None:
+        nat.translation.start(py.translation._p0, py.translation.axis)
+        nat.translation.overwrite_from_position(ns.kin.position, ns.kin.twist[:3])  # p_ref, v_ref
+    nat.translation.filter.overwrite(py.translation.filter.sigma, py.translation.filter.sigma_dot)
+    if py.rotation.axis is not None:
+        nat.rotation.start(py.rotation._R0, py.rotation.axis)
+        nat.rotation.overwrite(py.rotation.filter.sigma, py.rotation.filter.sigma_dot)
+    nat.plain.overwrite(py.plain.p_ref, py.plain.R_ref, py.plain.twist_ref)
+
+
+def replay_lockstep(model, scenario, stream: dict, modes=("resync",), **kwargs):
+    """Replay ``stream`` into a Python controller and one native controller per mode, cycle by
+    cycle: "free" runs on its own (as :func:`replay`), "resync" gets :func:`carry_state` from
+    the Python one before every cycle. A (trace, statuses, events) per controller, Python
+    first; its trace has the condition numbers of the cycle too: ``cond_J`` of the TCP
+    Jacobian at the references, ``cond_held`` of the normal equations of the axis speed cap's
+    held motion (0: none solved)."""
+    ctrls, tracers = [], []
+    for backend in ("python",) + ("native",) * len(modes):
+        tracers.append(BlockTracer(model.n))
+        cfg = ControllerConfig(**{**scenario.controller.__dict__, "backend": backend})
+        ctrls.append(LeadThroughController(model, cfg, obstacles=scenario.obstacles, tracer=tracers[-1], **kwargs))
+        ctrls[-1].reset(initial_pose(scenario, model), t=float(stream["measurement.t"][0]))
+    py = ctrls[0]
+    out = [([], []) for _ in ctrls]
+    cond, cond_held = [], []
+    cap = py.motion.cap
+    m = Measurement.zeros(model.n)
+    for k in range(len(stream["measurement.t"])):
+        for ctrl, mode in zip(ctrls[1:], modes):
+            if mode == "resync":
+                carry_state(py, ctrl)
+        s = np.linalg.svd(py.kin.J, compute_uv=False)
+        cond.append(s[0] / s[-1] if s[-1] > 0.0 else np.inf)
+        load_sample(m, stream, k)
+        cap._has_held = False  # set again only if this cycle solves the held motion
+        for ctrl, (statuses, events) in zip(ctrls, out):
+            cmd = ctrl.step(m)
+            ctrl.account_compute_time(m.t, float(stream["measurement.compute_time"][k]))
+            statuses.append((cmd.status, cmd.motion_status, cmd.safety, cmd.state, cmd.axis, cmd.majority))
+            events += [(e.t, str(e.kind), dict(e.info)) for e in ctrl.pop_events()]
+        cond_held.append(np.linalg.cond(cap._normal) if cap._has_held else 0.0)
+    traces = [tr.arrays() for tr in tracers]
+    traces[0]["cond_J"], traces[0]["cond_held"] = np.array(cond), np.array(cond_held)
+    return [(tr, s, e) for tr, (s, e) in zip(traces, out)]
 
 
 # -- no allocation, same errors -------------------------------------------------------------

@@ -1,0 +1,110 @@
+"""The two back ends on campaign runs (issue 15 item 5): every seed's closed-loop stream,
+recorded with the Python back end, replayed into Python and two native controllers in
+lockstep (tests/test_native_equivalence.py, replay_lockstep): one free-running (the 1e-9
+test of ``assert_results_agree``), one resynchronised before every cycle (carry_state), which
+compares every cycle's map on its own.
+
+    nice -n 10 .venv/bin/python bench/equivalence.py --seeds 1500 1699 [--out bench/equivalence.json]
+
+Per seed: whether the free-running replay agrees (else the first assertion that fails, the
+first cycle and block beyond 1e-9, the first cycle u leaves its tolerance); the resynchronised
+replay's largest per-cycle differences of u, q_ref, qd_ref, the cycles beyond the tolerances
+and the condition number of the TCP Jacobian there (cond_J).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))
+import test_native_equivalence as T  # noqa: E402
+from leadthrough.apps.campaign import random_scenario  # noqa: E402
+from leadthrough.controller.trace import first_difference  # noqa: E402
+
+
+def _cycle_max(a, b):
+    d = np.abs(np.asarray(a, float) - np.asarray(b, float))
+    d[~np.isfinite(d)] = 0.0
+    return d.reshape(len(d), -1).max(axis=1)
+
+
+def free_running(py, nat, dt: float) -> dict:
+    try:
+        T.assert_results_agree(py, nat, dt)
+        return {"agree": True}
+    except AssertionError as err:
+        out = {"agree": False, "error": (str(err).strip().splitlines() or ["?"])[0][:160]}
+    du = _cycle_max(py[0]["motion.u"], nat[0]["motion.u"])
+    over = np.flatnonzero(du > T.u_tolerance(dt))
+    out["first_u_over_tolerance"] = int(over[0]) if over.size else None
+    first = first_difference(py[0], dict(nat[0], **{"motion.u": py[0]["motion.u"]}), atol=T.TOL, rtol=T.TOL)
+    out["first_difference"] = None if first is None else [first[0], first[1]]
+    out["statuses_equal"] = nat[1] == py[1]
+    out["events_equal"] = [e[:2] for e in nat[2]] == [e[:2] for e in py[2]]
+    return out
+
+
+def resynchronised(py, nat, dt: float) -> dict:
+    du = _cycle_max(py[0]["motion.u"], nat[0]["motion.u"])
+    dq = _cycle_max(py[0]["motion.q_ref"], nat[0]["motion.q_ref"])
+    dqd = _cycle_max(py[0]["motion.qd_ref"], nat[0]["motion.qd_ref"])
+    others = dict(nat[0], **{k: py[0][k] for k in ("motion.u", "motion.q_ref", "motion.qd_ref")})
+    first = first_difference(py[0], others, atol=T.TOL, rtol=T.TOL)
+    cond, held = py[0]["cond_J"], py[0]["cond_held"]
+    over = np.flatnonzero((du > T.u_tolerance(dt)) | (dqd > T.TOL) | (dq > T.TOL))
+    k = int(du.argmax())
+    return {"statuses_equal": nat[1] == py[1], "events_equal": [e[:2] for e in nat[2]] == [e[:2] for e in py[2]],
+            "other_fields_first_difference": None if first is None else [first[0], first[1]],
+            "max_du": float(du.max()), "max_dq_ref": float(dq.max()), "max_dqd_ref": float(dqd.max()),
+            "worst_cycle": k, "cond_J_at_worst": float(cond[k]), "max_cond_J": float(cond.max()),
+            "max_du_over_cond_J": float((du / cond).max()),
+            "max_cond_held": float(held.max()),
+            # [cycle, du, dqd_ref, cond_J, cond_held] of the cycles beyond the tolerances
+            "cycles_over_tolerance": [[int(c), float(du[c]), float(dqd[c]), float(cond[c]), float(held[c])]
+                                      for c in over[:50]],
+            "count_over_tolerance": int(over.size)}
+
+
+def run(seed: int) -> dict:
+    scenario = T.scenario_from_dict(random_scenario(seed))
+    session, stream = T.record_stream(scenario)
+    py, free, sync = T.replay_lockstep(session.model, scenario, stream, ("free", "resync"), friction="nominal")
+    dt = scenario.controller.dt
+    sync_result = resynchronised(py, sync, dt)
+    sync_result["agree"] = (sync_result["statuses_equal"] and sync_result["events_equal"]
+                            and sync_result["other_fields_first_difference"] is None
+                            and sync_result["count_over_tolerance"] == 0)
+    return {"seed": seed, "cycles": len(stream["measurement.t"]), "free": free_running(py, free, dt),
+            "resync": sync_result}
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, nargs=2, default=(1500, 1699), metavar=("FIRST", "LAST"))
+    p.add_argument("--only", type=int, nargs="*", help="these seeds instead of the range")
+    p.add_argument("--out", type=Path, default=Path(__file__).parent / "equivalence.json")
+    args = p.parse_args(argv)
+    seeds = args.only or list(range(args.seeds[0], args.seeds[1] + 1))
+    runs, start = [], time.time()
+    for i, seed in enumerate(seeds, 1):
+        r = run(seed)
+        runs.append(r)
+        f, s = r["free"], r["resync"]
+        print(f"[{i}/{len(seeds)} {time.time() - start:.0f} s] seed {seed}: free {'agree' if f['agree'] else 'DIFFER'}, "
+              f"resync {'agree' if s['agree'] else 'DIFFER'} (max du {s['max_du']:.1e} at {s['worst_cycle']}, "
+              f"cond_J {s['cond_J_at_worst']:.1e}, max cond_held {s['max_cond_held']:.1e}, "
+              f"{s['count_over_tolerance']} cycles over)", flush=True)
+        summary = {"free_agree": sum(r["free"]["agree"] for r in runs),
+                   "resync_agree": sum(r["resync"]["agree"] for r in runs), "runs": len(runs)}
+        args.out.write_text(json.dumps({"summary": summary, "runs": runs}, indent=1))
+    print(json.dumps(summary))
+
+
+if __name__ == "__main__":
+    main()
