@@ -7,9 +7,10 @@ compares every cycle's map on its own.
     nice -n 10 .venv/bin/python bench/equivalence.py --seeds 1500 1699 [--out bench/equivalence.json]
 
 Per seed: whether the free-running replay agrees (else the first assertion that fails, the
-first cycle and block beyond 1e-9, the first cycle u leaves its tolerance); the resynchronised
-replay's largest per-cycle differences of u, q_ref, qd_ref, the cycles beyond the tolerances
-and the condition number of the TCP Jacobian there (cond_J).
+first cycle and block beyond 1e-9, the first cycle u leaves its tolerance); whether the
+resynchronised one agrees at the flat tolerances (1e-9, u_tolerance) and at the conditioned
+ones (cycle_tolerance, assert_cycles_agree), its largest per-cycle differences, the cycles
+beyond the flat tolerances with the condition numbers there (cond_J, cond_held).
 """
 
 from __future__ import annotations
@@ -58,14 +59,24 @@ def resynchronised(py, nat, dt: float) -> dict:
     first = first_difference(py[0], others, atol=T.TOL, rtol=T.TOL)
     cond, held = py[0]["cond_J"], py[0]["cond_held"]
     over = np.flatnonzero((du > T.u_tolerance(dt)) | (dqd > T.TOL) | (dq > T.TOL))
+    kappa = T.cycle_tolerance(py[0]) / (T.CONDITIONING_SAFETY * T.EPS * float(py[0]["qd_max"]))
     k = int(du.argmax())
+    try:
+        T.assert_cycles_agree(py, nat, dt)
+        conditioned = None
+    except AssertionError as err:
+        conditioned = (str(err).strip().splitlines() or ["?"])[0][:200]
     return {"statuses_equal": nat[1] == py[1], "events_equal": [e[:2] for e in nat[2]] == [e[:2] for e in py[2]],
             "other_fields_first_difference": None if first is None else [first[0], first[1]],
+            "agree_1e-9": first is None and not over.size and nat[1] == py[1],
+            "agree_conditioned": conditioned is None, "conditioned_failure": conditioned,
+            # dqd_ref / (eps kappa qd_max) where dqd_ref > 1e-10: the constant that cycle_tolerance
+            # bounds by CONDITIONING_SAFETY
+            "max_dqd_over_eps_kappa_qd_max": float((dqd / (T.EPS * kappa * float(py[0]["qd_max"])))[dqd > 1e-10].max(initial=0.0)),
             "max_du": float(du.max()), "max_dq_ref": float(dq.max()), "max_dqd_ref": float(dqd.max()),
             "worst_cycle": k, "cond_J_at_worst": float(cond[k]), "max_cond_J": float(cond.max()),
-            "max_du_over_cond_J": float((du / cond).max()),
             "max_cond_held": float(held.max()),
-            # [cycle, du, dqd_ref, cond_J, cond_held] of the cycles beyond the tolerances
+            # [cycle, du, dqd_ref, cond_J, cond_held] of the cycles beyond the flat tolerances
             "cycles_over_tolerance": [[int(c), float(du[c]), float(dqd[c]), float(cond[c]), float(held[c])]
                                       for c in over[:50]],
             "count_over_tolerance": int(over.size)}
@@ -76,12 +87,8 @@ def run(seed: int) -> dict:
     session, stream = T.record_stream(scenario)
     py, free, sync = T.replay_lockstep(session.model, scenario, stream, ("free", "resync"), friction="nominal")
     dt = scenario.controller.dt
-    sync_result = resynchronised(py, sync, dt)
-    sync_result["agree"] = (sync_result["statuses_equal"] and sync_result["events_equal"]
-                            and sync_result["other_fields_first_difference"] is None
-                            and sync_result["count_over_tolerance"] == 0)
     return {"seed": seed, "cycles": len(stream["measurement.t"]), "free": free_running(py, free, dt),
-            "resync": sync_result}
+            "resync": resynchronised(py, sync, dt)}
 
 
 def main(argv=None) -> None:
@@ -97,11 +104,15 @@ def main(argv=None) -> None:
         runs.append(r)
         f, s = r["free"], r["resync"]
         print(f"[{i}/{len(seeds)} {time.time() - start:.0f} s] seed {seed}: free {'agree' if f['agree'] else 'DIFFER'}, "
-              f"resync {'agree' if s['agree'] else 'DIFFER'} (max du {s['max_du']:.1e} at {s['worst_cycle']}, "
-              f"cond_J {s['cond_J_at_worst']:.1e}, max cond_held {s['max_cond_held']:.1e}, "
-              f"{s['count_over_tolerance']} cycles over)", flush=True)
-        summary = {"free_agree": sum(r["free"]["agree"] for r in runs),
-                   "resync_agree": sum(r["resync"]["agree"] for r in runs), "runs": len(runs)}
+              f"resync at 1e-9 {'agree' if s['agree_1e-9'] else 'DIFFER'}, conditioned "
+              f"{'agree' if s['agree_conditioned'] else 'DIFFER'} (max du {s['max_du']:.1e} at {s['worst_cycle']}, "
+              f"max cond_held {s['max_cond_held']:.1e}, {s['count_over_tolerance']} cycles over 1e-9, "
+              f"dqd/(eps kappa qd_max) {s['max_dqd_over_eps_kappa_qd_max']:.2f})", flush=True)
+        summary = {"runs": len(runs), "free_agree": sum(r["free"]["agree"] for r in runs),
+                   "resync_agree_1e-9": sum(r["resync"]["agree_1e-9"] for r in runs),
+                   "resync_agree_conditioned": sum(r["resync"]["agree_conditioned"] for r in runs),
+                   "max_dqd_over_eps_kappa_qd_max": max(r["resync"]["max_dqd_over_eps_kappa_qd_max"] for r in runs),
+                   "seconds": round(time.time() - start)}
         args.out.write_text(json.dumps({"summary": summary, "runs": runs}, indent=1))
     print(json.dumps(summary))
 

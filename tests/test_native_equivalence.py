@@ -324,7 +324,7 @@ def replay_lockstep(model, scenario, stream: dict, modes=("resync",), **kwargs):
     the Python one before every cycle. A (trace, statuses, events) per controller, Python
     first; its trace has the condition numbers of the cycle too: ``cond_J`` of the TCP
     Jacobian at the references, ``cond_held`` of the normal equations of the axis speed cap's
-    held motion (0: none solved)."""
+    held motion (0: none solved); and ``qd_max``, the fastest joint speed of the references."""
     ctrls, tracers = [], []
     for backend in ("python",) + ("native",) * len(modes):
         tracers.append(BlockTracer(model.n))
@@ -352,7 +352,42 @@ def replay_lockstep(model, scenario, stream: dict, modes=("resync",), **kwargs):
         cond_held.append(np.linalg.cond(cap._normal) if cap._has_held else 0.0)
     traces = [tr.arrays() for tr in tracers]
     traces[0]["cond_J"], traces[0]["cond_held"] = np.array(cond), np.array(cond_held)
+    traces[0]["qd_max"] = np.max(py.motion.qd_max)  # [rad/s] the references' fastest joint
     return [(tr, s, e) for tr, (s, e) in zip(traces, out)]
+
+
+EPS = float(np.finfo(float).eps)
+CONDITIONING_SAFETY = 10.0  # measured worst case 2.7 (campaign seed 1610), see cycle_tolerance
+
+
+def cycle_tolerance(trace: dict) -> np.ndarray:
+    """[rad/s] per cycle, the tolerance on qd_ref (and on the axis speed sigma_dot, its
+    projection) of one resynchronised cycle; dt times it on u (docs/decisions.md, "Where the
+    tolerance does not hold"). The axis speed cap solves (J J^T) x = Gamma, of condition
+    cond_J^2, and the held motion's normal equations (cond_held); a backward-stable solve
+    (LAPACK's dposv, Eigen's LLT) of condition kappa is exact to eps kappa relative, and the
+    cap moves the axis speed bound by that share of sd_cap. The motion QP follows the bound
+    with a = (sd_cap - sd) / dt, so qd_ref moves by |w| sd_cap eps kappa <= qd_max eps kappa
+    (the cap keeps |w_i| sd_cap within the joints' speeds). The cap's history (w of the last
+    moved cycle, not resynchronised) brings in the previous cycle's kappa. 1e-9 while
+    eps kappa qd_max is below it (kappa < ~2e5 for the Panda)."""
+    kappa = np.maximum(trace["cond_J"] ** 2, trace["cond_held"])
+    kappa[1:] = np.maximum(kappa[1:], kappa[:-1].copy())
+    return np.maximum(TOL, CONDITIONING_SAFETY * EPS * kappa * float(trace["qd_max"]))
+
+
+def assert_cycles_agree(py, nat, dt: float) -> None:
+    """A resynchronised replay's (trace, statuses, events) against the Python one's: the same
+    statuses and events, qd_ref, sigma_dot and u within :func:`cycle_tolerance` (u: / dt) of
+    each cycle, every other field within 1e-9."""
+    tol = cycle_tolerance(py[0])
+    for key, scale in (("motion.u", 1.0 / dt), ("motion.qd_ref", 1.0), ("admittance.sigma_dot", 1.0)):
+        d = np.abs(nat[0][key] - py[0][key]).reshape(len(tol), -1).max(axis=1)
+        bad = np.flatnonzero(~(d <= scale * tol))
+        assert not bad.size, (f"{key} at cycle {bad[0]}: {d[bad[0]]:.3g} > {scale * tol[bad[0]]:.3g} "
+                              f"(cond_J {py[0]['cond_J'][bad[0]]:.3g}, cond_held {py[0]['cond_held'][bad[0]]:.3g})")
+    others = dict(nat[0], **{k: py[0][k] for k in ("motion.u", "motion.qd_ref", "admittance.sigma_dot")})
+    assert_results_agree(py, (others,) + tuple(nat[1:]), dt)
 
 
 # -- no allocation, same errors -------------------------------------------------------------
