@@ -371,9 +371,14 @@ def cycle_tolerance(trace: dict) -> np.ndarray:
     (the cap keeps |w_i| sd_cap within the joints' speeds). The cap's history (w of the last
     moved cycle, not resynchronised) brings in the previous cycle's kappa. 1e-9 while
     eps kappa qd_max is below it (kappa < ~2e5 for the Panda)."""
+    return np.maximum(TOL, CONDITIONING_SAFETY * EPS * cycle_kappa(trace) * float(trace["qd_max"]))
+
+
+def cycle_kappa(trace: dict) -> np.ndarray:
+    """The condition number each cycle's axis speed cap passes on (see cycle_tolerance)."""
     kappa = np.maximum(trace["cond_J"] ** 2, trace["cond_held"])
     kappa[1:] = np.maximum(kappa[1:], kappa[:-1].copy())
-    return np.maximum(TOL, CONDITIONING_SAFETY * EPS * kappa * float(trace["qd_max"]))
+    return kappa
 
 
 def assert_cycles_agree(py, nat, dt: float) -> None:
@@ -388,6 +393,28 @@ def assert_cycles_agree(py, nat, dt: float) -> None:
                               f"(cond_J {py[0]['cond_J'][bad[0]]:.3g}, cond_held {py[0]['cond_held'][bad[0]]:.3g})")
     others = dict(nat[0], **{k: py[0][k] for k in ("motion.u", "motion.qd_ref", "admittance.sigma_dot")})
     assert_results_agree(py, (others,) + tuple(nat[1:]), dt)
+
+
+@pytest.mark.parametrize("seed,duration", [(1516, 3.6), (1576, 4.8)])
+def test_resynchronised_cycles_agree(seed, duration):
+    """Two campaign runs whose free-running replays leave 1e-9 (docs/decisions.md, "Where the
+    tolerance does not hold"), cut after their ill-conditioned stretch: resynchronised before
+    every cycle, the native cycle agrees with the Python one within cycle_tolerance, and the
+    flat tolerances (1e-9 on qd_ref, 1e-9 / dt on u) fail only where the cap's condition
+    number exceeds 1e6 (and do fail there: the seeds still test what they were chosen for)."""
+    from leadthrough.apps.campaign import random_scenario
+    data = random_scenario(seed)
+    data["duration"] = duration
+    data["operator"] = [dict(s, to=min(s["to"], duration)) for s in data["operator"] if s["from"] < duration]
+    scenario = scenario_from_dict(data)
+    session, stream = record_stream(scenario)
+    py, nat = replay_lockstep(session.model, scenario, stream, ("resync",), friction="nominal")
+    dt = scenario.controller.dt
+    assert_cycles_agree(py, nat, dt)
+    du = np.abs(nat[0]["motion.u"] - py[0]["motion.u"]).max(axis=1)
+    dqd = np.abs(nat[0]["motion.qd_ref"] - py[0]["motion.qd_ref"]).max(axis=1)
+    over = (du > u_tolerance(dt)) | (dqd > TOL)
+    assert over.any() and (cycle_kappa(py[0])[over] > 1e6).all()
 
 
 # -- no allocation, same errors -------------------------------------------------------------
