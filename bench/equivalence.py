@@ -5,6 +5,7 @@ test of ``assert_results_agree``), one resynchronised before every cycle (carry_
 compares every cycle's map on its own.
 
     nice -n 10 .venv/bin/python bench/equivalence.py --seeds 1500 1699 [--out bench/equivalence.json]
+    (or parts in parallel, --seeds 1500 1566 --out a.json ..., then --merge a.json b.json ...)
 
 Per seed: whether the free-running replay agrees (else the first assertion that fails, the
 first cycle and block beyond 1e-9, the first cycle u leaves its tolerance); whether the
@@ -96,24 +97,32 @@ def main(argv=None) -> None:
     p.add_argument("--seeds", type=int, nargs=2, default=(1500, 1699), metavar=("FIRST", "LAST"))
     p.add_argument("--only", type=int, nargs="*", help="these seeds instead of the range")
     p.add_argument("--out", type=Path, default=Path(__file__).parent / "equivalence.json")
+    p.add_argument("--merge", type=Path, nargs="*", help="combine these outputs (parallel runs) into --out")
     args = p.parse_args(argv)
-    seeds = args.only or list(range(args.seeds[0], args.seeds[1] + 1))
-    runs, start = [], time.time()
+    if args.merge:
+        parts = [json.loads(f.read_text()) for f in args.merge]
+        runs = sorted((r for part in parts for r in part["runs"]), key=lambda r: r["seed"])
+        seconds = sum(part["summary"]["seconds"] for part in parts)
+        seeds, run_seed = [r["seed"] for r in runs], {r["seed"]: r for r in runs}.__getitem__
+    else:
+        seeds, runs, seconds = args.only or list(range(args.seeds[0], args.seeds[1] + 1)), [], 0
+    done, start = [], time.time()
     for i, seed in enumerate(seeds, 1):
-        r = run(seed)
-        runs.append(r)
+        r = run_seed(seed) if args.merge else run(seed)
+        done.append(r)
         f, s = r["free"], r["resync"]
         print(f"[{i}/{len(seeds)} {time.time() - start:.0f} s] seed {seed}: free {'agree' if f['agree'] else 'DIFFER'}, "
               f"resync at 1e-9 {'agree' if s['agree_1e-9'] else 'DIFFER'}, conditioned "
               f"{'agree' if s['agree_conditioned'] else 'DIFFER'} (max du {s['max_du']:.1e} at {s['worst_cycle']}, "
               f"max cond_held {s['max_cond_held']:.1e}, {s['count_over_tolerance']} cycles over 1e-9, "
               f"dqd/(eps kappa qd_max) {s['max_dqd_over_eps_kappa_qd_max']:.2f})", flush=True)
-        summary = {"runs": len(runs), "free_agree": sum(r["free"]["agree"] for r in runs),
-                   "resync_agree_1e-9": sum(r["resync"]["agree_1e-9"] for r in runs),
-                   "resync_agree_conditioned": sum(r["resync"]["agree_conditioned"] for r in runs),
-                   "max_dqd_over_eps_kappa_qd_max": max(r["resync"]["max_dqd_over_eps_kappa_qd_max"] for r in runs),
-                   "seconds": round(time.time() - start)}
-        args.out.write_text(json.dumps({"summary": summary, "runs": runs}, indent=1))
+        summary = {"runs": len(done), "free_agree": sum(r["free"]["agree"] for r in done),
+                   "resync_agree_1e-9": sum(r["resync"]["agree_1e-9"] for r in done),
+                   "resync_agree_conditioned": sum(r["resync"]["agree_conditioned"] for r in done),
+                   "max_dqd_over_eps_kappa_qd_max": max(r["resync"]["max_dqd_over_eps_kappa_qd_max"] for r in done),
+                   "free_differ": [r["seed"] for r in done if not r["free"]["agree"]],
+                   "seconds": seconds + round(time.time() - start)}
+        args.out.write_text(json.dumps({"summary": summary, "runs": done}, indent=1))
     print(json.dumps(summary))
 
 
