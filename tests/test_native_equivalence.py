@@ -6,6 +6,8 @@
   of the scenarios (Exps. 1-4, hands-off, faults, randomized campaign runs) recorded with the
   Python back end and replayed into both back ends: the same states, statuses and events, and
   every block's outputs (wrench, task, u, q_ref, qd_ref, ...) within 1e-9;
+* every cycle on its own: the native controller resynchronised to the Python one before each
+  cycle (carry_state), within a tolerance set by the cycle's conditioning (cycle_tolerance);
 * no heap allocation inside the native cycles (an allocation counter that can fail);
 * the same one-line errors for bad values in either back end.
 """
