@@ -364,8 +364,8 @@ CONDITIONING_SAFETY = 10.0  # measured worst case 2.7 (campaign seed 1610), see 
 
 def cycle_tolerance(trace: dict) -> np.ndarray:
     """[rad/s] per cycle, the tolerance on qd_ref (and on the axis speed sigma_dot, its
-    projection) of one resynchronised cycle; dt times it on u (docs/decisions.md, "Where the
-    tolerance does not hold"). The axis speed cap solves (J J^T) x = Gamma, of condition
+    projection) of one resynchronised cycle, over dt on u [rad/s^2] (docs/decisions.md, "Where
+    the tolerance does not hold"). The axis speed cap solves (J J^T) x = Gamma, of condition
     cond_J^2, and the held motion's normal equations (cond_held); a backward-stable solve
     (LAPACK's dposv, Eigen's LLT) of condition kappa is exact to eps kappa relative, and the
     cap moves the axis speed bound by that share of sd_cap. The motion QP follows the bound
