@@ -101,7 +101,7 @@ def main(argv=None) -> None:
     args = p.parse_args(argv)
     if args.merge:
         parts = [json.loads(f.read_text()) for f in args.merge]
-        runs = sorted((r for part in parts for r in part["runs"]), key=lambda r: r["seed"])
+        runs = sorted({r["seed"]: r for part in parts for r in part["runs"]}.values(), key=lambda r: r["seed"])
         seconds = sum(part["summary"]["seconds"] for part in parts)
         seeds, run_seed = [r["seed"] for r in runs], {r["seed"]: r for r in runs}.__getitem__
     else:
