@@ -359,7 +359,7 @@ def replay_lockstep(model, scenario, stream: dict, modes=("resync",), **kwargs):
 
 
 EPS = float(np.finfo(float).eps)
-CONDITIONING_SAFETY = 10.0  # measured worst case 2.7 (campaign seed 1610), see cycle_tolerance
+CONDITIONING_SAFETY = 10.0  # measured worst case 2.5 (campaign seed 1610), see cycle_tolerance
 
 
 def cycle_tolerance(trace: dict) -> np.ndarray:
