@@ -6,6 +6,8 @@
   of the scenarios (Exps. 1-4, hands-off, faults, randomized campaign runs) recorded with the
   Python back end and replayed into both back ends: the same states, statuses and events, and
   every block's outputs (wrench, task, u, q_ref, qd_ref, ...) within 1e-9;
+* every cycle on its own: the native controller resynchronised to the Python one before each
+  cycle (carry_state), within a tolerance set by the cycle's conditioning (cycle_tolerance);
 * no heap allocation inside the native cycles (an allocation counter that can fail);
 * the same one-line errors for bad values in either back end.
 """
@@ -202,9 +204,16 @@ def u_tolerance(dt: float) -> float:
 def assert_backends_agree(model, scenario, stream, **kwargs):
     py = replay(model, scenario, stream, "python", **kwargs)
     nat = replay(model, scenario, stream, "native", **kwargs)
+    assert_results_agree(py, nat, scenario.controller.dt)
+    return py
+
+
+def assert_results_agree(py, nat, dt: float) -> None:
+    """Two replays' (trace, statuses, events): the same statuses and events, u within
+    :func:`u_tolerance`, every other traced field within 1e-9."""
     u_py, u_nat = py[0]["motion.u"], nat[0]["motion.u"]
-    np.testing.assert_allclose(u_nat, u_py, atol=u_tolerance(scenario.controller.dt), rtol=0.0)
-    nat[0]["motion.u"] = u_py  # every other field (q_ref, qd_ref included) within 1e-9
+    np.testing.assert_allclose(u_nat, u_py, atol=u_tolerance(dt), rtol=0.0)
+    nat = (dict(nat[0], **{"motion.u": u_py}),) + tuple(nat[1:])  # every other field (q_ref, qd_ref included) within 1e-9
     assert first_difference(py[0], nat[0], atol=TOL, rtol=TOL) is None
     assert nat[1] == py[1]
     # the same events in the same order; numbers they carry (a slack, a distance) within 1e-9
@@ -215,7 +224,6 @@ def assert_backends_agree(model, scenario, stream, **kwargs):
                 assert a[key] == pytest.approx(value, abs=TOL, rel=TOL, nan_ok=True), key
             else:
                 assert a[key] == value, key
-    return py
 
 
 # exp3_convex: the convex link geometry's rows are discontinuous in their inputs, and the
@@ -285,6 +293,130 @@ def test_campaign_streams_agree():
         scenario = scenario_from_dict(random_scenario(1500 + seed))
         session, stream = record_stream(scenario)
         assert_backends_agree(session.model, scenario, stream, friction="nominal")
+
+
+# -- resynchronised: every cycle's map, without the closed loop's accumulation ----------------
+def carry_state(py: LeadThroughController, nat: LeadThroughController) -> None:
+    """Copy into ``nat`` the state ``py`` carries into the next cycle that integrates the QP's
+    output: the references (eqs. 28, 29) and the kinematics there, the joint bounds' widened
+    limits (26c), the admittance filters with their start poses (eqs. 10-13, overwritten from
+    the references by eqs. 30, 31), the axis task's start pose (26b). Not copied: the observer
+    (it sees only the measurements), the discrete states (compared, not copied), the QPs' warm
+    starts (an active set) and the axis speed cap's history (w of its last moved cycle, with no
+    setter: it is recomputed every cycle at the copied references, one cycle's rounding)."""
+    ps, ns = py.motion, nat.motion
+    for name in ("q", "qd", "u"):
+        getattr(ns.references, name)[:] = getattr(ps.references, name)
+    ns.bounds.q_lo[:], ns.bounds.q_hi[:] = ps.bounds.q_lo, ps.bounds.q_hi
+    ns.kin.update(ns.references.q, ns.references.qd)
+    nat.task.p0[:], nat.task.R0[:] = py.task.p0, py.task.R0
+    if py.translation.axis is not None:
+        nat.translation.start(py.translation._p0, py.translation.axis)
+        nat.translation.overwrite_from_position(ns.kin.position, ns.kin.twist[:3])  # p_ref, v_ref
+    nat.translation.filter.overwrite(py.translation.filter.sigma, py.translation.filter.sigma_dot)
+    if py.rotation.axis is not None:
+        nat.rotation.start(py.rotation._R0, py.rotation.axis)
+        nat.rotation.overwrite(py.rotation.filter.sigma, py.rotation.filter.sigma_dot)
+    nat.plain.overwrite(py.plain.p_ref, py.plain.R_ref, py.plain.twist_ref)
+
+
+def replay_lockstep(model, scenario, stream: dict, modes=("resync",), **kwargs):
+    """Replay ``stream`` into a Python controller and one native controller per mode, cycle by
+    cycle: "free" runs on its own (as :func:`replay`), "resync" gets :func:`carry_state` from
+    the Python one before every cycle. A (trace, statuses, events) per controller, Python
+    first; its trace has the condition numbers of the cycle too: ``cond_J`` of the TCP
+    Jacobian at the references, ``cond_held`` of the normal equations of the axis speed cap's
+    held motion (0: none solved); and ``qd_max``, the fastest joint speed of the references."""
+    ctrls, tracers = [], []
+    for backend in ("python",) + ("native",) * len(modes):
+        tracers.append(BlockTracer(model.n))
+        cfg = ControllerConfig(**{**scenario.controller.__dict__, "backend": backend})
+        ctrls.append(LeadThroughController(model, cfg, obstacles=scenario.obstacles, tracer=tracers[-1], **kwargs))
+        ctrls[-1].reset(initial_pose(scenario, model), t=float(stream["measurement.t"][0]))
+    py = ctrls[0]
+    out = [([], []) for _ in ctrls]
+    cond, cond_held = [], []
+    cap = py.motion.cap
+    m = Measurement.zeros(model.n)
+    for k in range(len(stream["measurement.t"])):
+        for ctrl, mode in zip(ctrls[1:], modes):
+            if mode == "resync":
+                carry_state(py, ctrl)
+        s = np.linalg.svd(py.kin.J, compute_uv=False)
+        cond.append(s[0] / s[-1] if s[-1] > 0.0 else np.inf)
+        load_sample(m, stream, k)
+        cap._has_held = False  # set again only if this cycle solves the held motion
+        for ctrl, (statuses, events) in zip(ctrls, out):
+            cmd = ctrl.step(m)
+            ctrl.account_compute_time(m.t, float(stream["measurement.compute_time"][k]))
+            statuses.append((cmd.status, cmd.motion_status, cmd.safety, cmd.state, cmd.axis, cmd.majority))
+            events += [(e.t, str(e.kind), dict(e.info)) for e in ctrl.pop_events()]
+        cond_held.append(np.linalg.cond(cap._normal) if cap._has_held else 0.0)
+    traces = [tr.arrays() for tr in tracers]
+    traces[0]["cond_J"], traces[0]["cond_held"] = np.array(cond), np.array(cond_held)
+    traces[0]["qd_max"] = np.max(py.motion.qd_max)  # [rad/s] the references' fastest joint
+    return [(tr, s, e) for tr, (s, e) in zip(traces, out)]
+
+
+EPS = float(np.finfo(float).eps)
+CONDITIONING_SAFETY = 10.0  # measured worst case 2.5 (campaign seed 1610), see cycle_tolerance
+
+
+def cycle_tolerance(trace: dict) -> np.ndarray:
+    """[rad/s] per cycle, the tolerance on qd_ref (and on the axis speed sigma_dot, its
+    projection) of one resynchronised cycle, over dt on u [rad/s^2] (docs/decisions.md, "Where
+    the tolerance does not hold"). The axis speed cap solves (J J^T) x = Gamma, of condition
+    cond_J^2, and the held motion's normal equations (cond_held); a backward-stable solve
+    (LAPACK's dposv, Eigen's LLT) of condition kappa is exact to eps kappa relative, and the
+    cap moves the axis speed bound by that share of sd_cap. The motion QP follows the bound
+    with a = (sd_cap - sd) / dt, so qd_ref moves by |w| sd_cap eps kappa <= qd_max eps kappa
+    (the cap keeps |w_i| sd_cap within the joints' speeds). The cap's history (w of the last
+    moved cycle, not resynchronised) brings in the previous cycle's kappa. 1e-9 while
+    eps kappa qd_max is below it (kappa < ~2e5 for the Panda)."""
+    return np.maximum(TOL, CONDITIONING_SAFETY * EPS * cycle_kappa(trace) * float(trace["qd_max"]))
+
+
+def cycle_kappa(trace: dict) -> np.ndarray:
+    """The condition number each cycle's axis speed cap passes on (see cycle_tolerance)."""
+    kappa = np.maximum(trace["cond_J"] ** 2, trace["cond_held"])
+    kappa[1:] = np.maximum(kappa[1:], kappa[:-1].copy())
+    return kappa
+
+
+def assert_cycles_agree(py, nat, dt: float) -> None:
+    """A resynchronised replay's (trace, statuses, events) against the Python one's: the same
+    statuses and events, qd_ref, sigma_dot and u within :func:`cycle_tolerance` (u: / dt) of
+    each cycle, every other field within 1e-9."""
+    tol = cycle_tolerance(py[0])
+    for key, scale in (("motion.u", 1.0 / dt), ("motion.qd_ref", 1.0), ("admittance.sigma_dot", 1.0)):
+        d = np.abs(nat[0][key] - py[0][key]).reshape(len(tol), -1).max(axis=1)
+        bad = np.flatnonzero(~(d <= scale * tol))
+        assert not bad.size, (f"{key} at cycle {bad[0]}: {d[bad[0]]:.3g} > {scale * tol[bad[0]]:.3g} "
+                              f"(cond_J {py[0]['cond_J'][bad[0]]:.3g}, cond_held {py[0]['cond_held'][bad[0]]:.3g})")
+    others = dict(nat[0], **{k: py[0][k] for k in ("motion.u", "motion.qd_ref", "admittance.sigma_dot")})
+    assert_results_agree(py, (others,) + tuple(nat[1:]), dt)
+
+
+@pytest.mark.parametrize("seed,duration", [(1516, 3.6), (1576, 4.8)])
+def test_resynchronised_cycles_agree(seed, duration):
+    """Two campaign runs whose free-running replays leave 1e-9 (docs/decisions.md, "Where the
+    tolerance does not hold"), cut after their ill-conditioned stretch: resynchronised before
+    every cycle, the native cycle agrees with the Python one within cycle_tolerance, and the
+    flat tolerances (1e-9 on qd_ref, 1e-9 / dt on u) fail only where the cap's condition
+    number exceeds 1e6 (and do fail there: the seeds still test what they were chosen for)."""
+    from leadthrough.apps.campaign import random_scenario
+    data = random_scenario(seed)
+    data["duration"] = duration
+    data["operator"] = [dict(s, to=min(s["to"], duration)) for s in data["operator"] if s["from"] < duration]
+    scenario = scenario_from_dict(data)
+    session, stream = record_stream(scenario)
+    py, nat = replay_lockstep(session.model, scenario, stream, ("resync",), friction="nominal")
+    dt = scenario.controller.dt
+    assert_cycles_agree(py, nat, dt)
+    du = np.abs(nat[0]["motion.u"] - py[0]["motion.u"]).max(axis=1)
+    dqd = np.abs(nat[0]["motion.qd_ref"] - py[0]["motion.qd_ref"]).max(axis=1)
+    over = (du > u_tolerance(dt)) | (dqd > TOL)
+    assert over.any() and (cycle_kappa(py[0])[over] > 1e6).all()
 
 
 # -- no allocation, same errors -------------------------------------------------------------
