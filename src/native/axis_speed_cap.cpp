@@ -89,8 +89,9 @@ double AxisSpeedCap::update(const double* J_, const double* q, const double* gam
 
 double AxisSpeedCap::joint_cap(const Eigen::VectorXd& w, const double* q, double direction, double deceleration) {
   // the axis brakes at most as hard as the cap may ask and as every joint's share of its
-  // acceleration limit allows (axis_speed_cap.py: _joint_cap)
-  double axis = deceleration;
+  // acceleration limit allows, planned at BRAKING_SHARE of the deceleration so that an axis
+  // above the curve catches up (axis_speed_cap.py: _joint_cap)
+  double axis = deceleration * BRAKING_SHARE;
   if (direction != 0.0)
     for (int i = 0; i < n; ++i) axis = py_min(axis, qdd_share_[i] / (std::fabs(w[i]) + 1e-300));
   for (int i = 0; i < n; ++i) {

@@ -12,6 +12,7 @@ constexpr double AXIS_SPEED_SHARE = 0.5;   // of each joint's velocity / braking
 constexpr double ROW_ROOM = 0.002;         // [m] rows with less room shape the joint motion
 constexpr double ROW_DAMPING = 1e-8;       // regularisation of the constrained joint motion
 constexpr double ROW_CONFLICT = 0.1;       // relative residual above which the rows block the axis
+constexpr double BRAKING_SHARE = 0.8;      // of the deceleration the cap may ask that its stops assume
 constexpr double ROW_SHARE = 0.8;          // of the speed at which a row with room binds the axis may use
 
 class AxisSpeedCap {

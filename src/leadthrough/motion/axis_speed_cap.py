@@ -14,6 +14,7 @@ AXIS_SPEED_SHARE = 0.5  # of each joint's velocity / braking room the axis motio
 ROW_ROOM = 0.002  # [m] obstacle rows with less room than this shape the axis's joint motion
 ROW_DAMPING = 1e-8  # regularisation of the constrained joint motion (see update)
 ROW_CONFLICT = 0.1  # relative residual above which the rows block the axis motion
+BRAKING_SHARE = 0.8  # of the deceleration the cap may ask that its joints' stopping speeds assume
 ROW_SHARE = 0.8  # of the speed at which a row with room (>= ROW_ROOM) binds that the axis may use
 
 
@@ -152,9 +153,16 @@ class AxisSpeedCap:
             # follow: near its limit the wrist needed the axis to stop faster than the shoulder
             # can (TALOS arm, joint 1 at 2 rad/s^2), the motion QP became infeasible and the
             # relaxed one took the tool 2.2 mm off its axis (campaign seed 1074).
+            # The stop is planned at BRAKING_SHARE of ``deceleration``, the most the motion QP
+            # lets the cap ask: an axis that meets the curve while it falls faster than its
+            # own deceleration (|w_i| grows along the axis, and the discrete curve falls at
+            # a qd_i / (v_i + a_i dt), faster when the joint is above it) stayed above it at
+            # full ``deceleration`` and fell behind ever more, until (26c) demanded full
+            # braking of the joint: the relaxed QP took the tool off its axis (z1 joint 4,
+            # campaign seeds 10463, 10839). The share left lets the axis catch up.
             decel = self._decel
             np.divide(self._qdd_share, absw, out=decel)
-            axis = min(deceleration, float(decel.min()))
+            axis = min(deceleration * BRAKING_SHARE, float(decel.min()))
             np.multiply(absw, axis, out=decel)
             # v^2 + 2 a_i dt v = 2 a_i (room - dt^2 qdd_max): the continuous sqrt(2 a_i room)
             # ignored the step the joint still travels at v and the worst-case step
