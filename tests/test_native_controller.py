@@ -146,7 +146,7 @@ def _inject(ctrl, k: int, m: Measurement) -> None:
         ctrl.references.q[0] = np.nan                    # non-finite references: rows, stop
     elif k == 480:
         ctrl._last_motion_status = MotionStatus.BRAKING  # the next cycle "recovers"
-    elif k in (520, 1060):
+    elif k in (549, 1060):
         ctrl.reset_protective_stop(m.t)                  # the public reset (at rest or refused)
     elif k == 560:
         m.q = list(m.q)                                  # malformed
