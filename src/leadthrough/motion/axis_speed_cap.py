@@ -14,6 +14,8 @@ AXIS_SPEED_SHARE = 0.5  # of each joint's velocity / braking room the axis motio
 ROW_ROOM = 0.002  # [m] obstacle rows with less room than this shape the axis's joint motion
 ROW_DAMPING = 1e-8  # regularisation of the constrained joint motion (see update)
 ROW_CONFLICT = 0.1  # relative residual above which the rows block the axis motion
+BRAKING_SHARE = 0.8  # of the deceleration the cap may ask that its joints' stopping speeds assume
+ROW_SHARE = 0.8  # of the speed at which a row with room (>= ROW_ROOM) binds that the axis may use
 
 
 class AxisSpeedCap:
@@ -112,6 +114,7 @@ class AxisSpeedCap:
                     limit = held_cap
                 else:
                     limit = row_cap
+            limit = min(limit, self._row_share_cap(w, rows_A, rows_room, -1.0 if direction < 0.0 else 1.0))
         ds = task.sigma - self._last_sigma
         moved = abs(ds) > 1e-7
         if self._has_last_w and moved:
@@ -150,9 +153,16 @@ class AxisSpeedCap:
             # follow: near its limit the wrist needed the axis to stop faster than the shoulder
             # can (TALOS arm, joint 1 at 2 rad/s^2), the motion QP became infeasible and the
             # relaxed one took the tool 2.2 mm off its axis (campaign seed 1074).
+            # The stop is planned at BRAKING_SHARE of ``deceleration``, the most the motion QP
+            # lets the cap ask: an axis that meets the curve while it falls faster than its
+            # own deceleration (|w_i| grows along the axis, and the discrete curve falls at
+            # a qd_i / (v_i + a_i dt), faster when the joint is above it) stayed above it at
+            # full ``deceleration`` and fell behind ever more, until (26c) demanded full
+            # braking of the joint: the relaxed QP took the tool off its axis (z1 joint 4,
+            # campaign seeds 10463, 10839). The share left lets the axis catch up.
             decel = self._decel
             np.divide(self._qdd_share, absw, out=decel)
-            axis = min(deceleration, float(decel.min()))
+            axis = min(deceleration * BRAKING_SHARE, float(decel.min()))
             np.multiply(absw, axis, out=decel)
             # v^2 + 2 a_i dt v = 2 a_i (room - dt^2 qdd_max): the continuous sqrt(2 a_i room)
             # ignored the step the joint still travels at v and the worst-case step
@@ -175,6 +185,26 @@ class AxisSpeedCap:
             np.minimum(cap, room, out=cap)  # (continuous joints: inf room, no effect)
         cap /= absw
         return float(cap.min())
+
+    def _row_share_cap(self, w, rows_A, rows_room, sign: float) -> float:
+        """The axis speed at which the joint motion w moves no row with room (>= ``ROW_ROOM``)
+        faster than ``ROW_SHARE`` of the speed that makes it bind (``(A / dt) w sd <= room``):
+        the axis brakes (as the cap may ask, along itself) before the row's damper does. A
+        binding row's per-unit-speed approach ``A w`` grows as the arm moves and jumps where the
+        witness point switches (a capsule end passing a box edge: +16 % in one cycle, campaign
+        seed 10957 ur5); at the binding speed that is a deceleration no axis bound allows, and
+        the relaxed QP took the tool off its axis. The slack left absorbs such a jump."""
+        far = rows_room >= ROW_ROOM
+        if not far.any():
+            return math.inf
+        A = rows_A[far]
+        approach = A @ w
+        approach *= sign
+        scale = np.sqrt(np.einsum("ij,ij->i", A, A)) + 1e-300
+        hit = approach > 1e-9 * scale * math.sqrt(float(w @ w))
+        if not hit.any():
+            return math.inf
+        return float(np.min(rows_room[far][hit] / approach[hit])) * self.dt * ROW_SHARE
 
     def _constrained_motion(self, J, gamma, w, rows_A, rows_room, sign: float) -> float:
         """For the near obstacle rows that w (J^+ Gamma) would violate: the axis speed their
