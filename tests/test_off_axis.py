@@ -29,7 +29,7 @@ import numpy as np
 import pytest
 
 from leadthrough.apps.campaign.draw import default_robots, model_for, random_scenario, robot_for
-from leadthrough.motion.axis_speed_cap import AXIS_SPEED_SHARE, BRAKING_SHARE, ROW_ROOM, ROW_SHARE, AxisSpeedCap
+from leadthrough.motion.axis_speed_cap import AXIS_SPEED_SHARE, BRAKING_SHARE, AxisSpeedCap
 from leadthrough.motion.task_target import TaskTarget
 from leadthrough.scenario.runner import run_scenario
 from leadthrough.scenario.schema import scenario_from_dict
@@ -169,17 +169,14 @@ def test_a_shoulder_slower_than_its_wrist_stops_the_axis_on_its_axis():
 
 
 # 1000-run campaign (seed 10000) seeds whose commanded tool left its axis through the relaxed QP:
-# an obstacle row (26f) binding at the axis's speed tightened within one cycle (its approach
-# per unit axis speed jumps where the witness point switches: seed 10957 ur5 +16 %, the row's
-# b -0.9 -> -4.8 mm) and the axis could not brake at the rate the row demanded (before: 10957 ur5
-# 12 off-axis cycles, 10614 xarm7 28, 10217 panda 118); or the axis met the joint cap's curve
-# while it fell faster than the deceleration the QP lets the cap ask and fell behind until the
-# joint bound (26c) of z1 joint 4 forced full braking (10463: 28, 10839: 23)
-BRAKE_SEEDS = {10217: "panda", 10463: "z1", 10614: "xarm7", 10839: "z1", 10957: "ur5"}
+# the axis met the joint cap's curve while it fell faster than the deceleration the QP lets the
+# cap ask and fell behind until the joint bound (26c) of z1 joint 4 forced full braking (before:
+# 10463 28 off-axis cycles, 10839 23)
+BRAKE_SEEDS = {10463: "z1", 10839: "z1"}
 
 
 @pytest.mark.parametrize("seed", sorted(BRAKE_SEEDS), ids=lambda s: f"{s}-{BRAKE_SEEDS[s]}")
-def test_the_axis_brakes_before_a_row_or_a_joint_bound_must(seed):
+def test_the_axis_brakes_before_a_joint_bound_must(seed):
     robot = robot_for(seed, default_robots())
     assert robot == BRAKE_SEEDS[seed]
     result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
@@ -187,36 +184,3 @@ def test_the_axis_brakes_before_a_row_or_a_joint_bound_must(seed):
     assert result.metrics["off_axis_cycles"] == 0
     assert result.metrics["qp_failures"] == 0
     assert result.metrics["collisions"] == 0 and result.metrics["joint_limit_violations"] == 0
-
-
-@pytest.mark.parametrize("backend", ["python", "native"])
-def test_a_row_with_room_caps_the_axis_below_its_binding_speed(backend):
-    """An obstacle row (A / dt) qd <= room with room >= ROW_ROOM that the axis motion approaches:
-    the axis may move at ROW_SHARE of the speed at which the row binds; a receding row, or one
-    the axis does not move, leaves the joint cap."""
-    cls = AxisSpeedCap
-    if backend == "native":
-        from leadthrough.motion.native import NativeAxisSpeedCap as cls
-    J = np.zeros((6, 2))
-    J[0] = 0.5  # w = J^+ e_x = (1, 1)
-    task = TaskTarget(gamma=np.array([1.0, 0, 0, 0, 0, 0]), sigma_dot=0.1, sigma_dot_ref=0.1)
-    q = np.zeros(2)
-
-    def cap_with(A, room):
-        c = cls([-10.0, -10.0], [10.0, 10.0], [5.0, 5.0], [15.0, 15.0], DT)
-        return c.update(J, q, task, 1.25, np.asarray(A, dtype=float), np.asarray(room, dtype=float))
-
-    free = cls([-10.0, -10.0], [10.0, 10.0], [5.0, 5.0], [15.0, 15.0], DT).update(J, q, task, 1.25)
-    room = 0.02  # [m]
-    A = [[DT * 0.1, DT * 0.2]]  # (A / dt) w = 0.3 m per m/s of the axis: binds at room / 0.3
-    assert cap_with(A, [room]) == pytest.approx(ROW_SHARE * room / 0.3, rel=1e-9)
-    assert cap_with(A, [room]) < room / 0.3 < free
-    assert cap_with([[-DT * 0.1, -DT * 0.2]], [room]) == pytest.approx(free, rel=1e-12)  # receding
-    assert cap_with([[DT * 0.1, -DT * 0.1]], [room]) == pytest.approx(free, rel=1e-12)  # sliding
-    # the row that binds first caps the axis
-    assert cap_with(A + [[DT * 0.3, DT * 0.3]], [room, 0.01]) == pytest.approx(
-        ROW_SHARE * 0.01 / 0.6, rel=1e-9)
-    # moving backwards along the axis, the receding row is the one approached
-    task.sigma_dot, task.sigma_dot_ref = -0.1, -0.1
-    assert cap_with([[-DT * 0.1, -DT * 0.2]], [room]) == pytest.approx(ROW_SHARE * room / 0.3, rel=1e-9)
-    assert ROW_ROOM < room

@@ -66,7 +66,6 @@ double AxisSpeedCap::update(const double* J_, const double* q, const double* gam
         limit = row_cap;
       }
     }
-    limit = py_min(limit, row_share_cap(w_, rows, rows_A, rows_room, direction < 0.0 ? -1.0 : 1.0));
   }
   const double ds = sigma - last_sigma_;
   const bool moved = std::fabs(ds) > 1e-7;
@@ -116,27 +115,6 @@ double AxisSpeedCap::joint_cap(const Eigen::VectorXd& w, const double* q, double
     cap_[i] = cap / absw;
   }
   return np_min_of(cap_);
-}
-
-double AxisSpeedCap::row_share_cap(const Eigen::VectorXd& w, int rows, const double* rows_A,
-                                   const double* rows_room, double sign) const {
-  // the rows with room (>= ROW_ROOM): the axis speed at which w moves none of them faster than
-  // ROW_SHARE of the speed that makes it bind, so that the axis brakes before the row's damper
-  // must (axis_speed_cap.py: _row_share_cap)
-  const double w_norm = std::sqrt(w.squaredNorm());
-  double cap = INF;
-  int hits = 0;
-  for (int r = 0; r < rows; ++r) {
-    if (!(rows_room[r] >= ROW_ROOM)) continue;
-    const Eigen::Map<const Eigen::VectorXd> a(rows_A + static_cast<std::ptrdiff_t>(r) * n, n);
-    const double approach = a.dot(w) * sign;
-    const double scale = std::sqrt(a.squaredNorm()) + 1e-300;
-    if (!(approach > 1e-9 * scale * w_norm)) continue;
-    cap = np_min(cap, rows_room[r] / approach);
-    ++hits;
-  }
-  if (hits == 0) return INF;
-  return cap * dt * ROW_SHARE;
 }
 
 double AxisSpeedCap::constrained_motion(const Eigen::Map<const RowMat6X>& J, const Eigen::Matrix<double, 6, 1>& gamma,

@@ -13,7 +13,6 @@ constexpr double ROW_ROOM = 0.002;         // [m] rows with less room shape the 
 constexpr double ROW_DAMPING = 1e-8;       // regularisation of the constrained joint motion
 constexpr double ROW_CONFLICT = 0.1;       // relative residual above which the rows block the axis
 constexpr double BRAKING_SHARE = 0.8;      // of the deceleration the cap may ask that its stops assume
-constexpr double ROW_SHARE = 0.8;          // of the speed at which a row with room binds the axis may use
 
 class AxisSpeedCap {
  public:
@@ -33,8 +32,6 @@ class AxisSpeedCap {
   double constrained_motion(const Eigen::Map<const RowMat6X>& J, const Eigen::Matrix<double, 6, 1>& gamma,
                             const Eigen::VectorXd& w, int rows, const double* rows_A, const double* rows_room,
                             double sign);
-  double row_share_cap(const Eigen::VectorXd& w, int rows, const double* rows_A, const double* rows_room,
-                       double sign) const;
   Eigen::VectorXd qd_share_, qdd_share_, step_margin_, w_, last_w_, dw_, absw_, cap_, room_, decel_, rhs_, x_, w_held_, c_;
   Eigen::Matrix<double, 6, 6> JJt_;
   Eigen::Matrix<double, 6, 1> x6_, residual_;

@@ -15,7 +15,6 @@ ROW_ROOM = 0.002  # [m] obstacle rows with less room than this shape the axis's 
 ROW_DAMPING = 1e-8  # regularisation of the constrained joint motion (see update)
 ROW_CONFLICT = 0.1  # relative residual above which the rows block the axis motion
 BRAKING_SHARE = 0.8  # of the deceleration the cap may ask that its joints' stopping speeds assume
-ROW_SHARE = 0.8  # of the speed at which a row with room (>= ROW_ROOM) binds that the axis may use
 
 
 class AxisSpeedCap:
@@ -114,7 +113,6 @@ class AxisSpeedCap:
                     limit = held_cap
                 else:
                     limit = row_cap
-            limit = min(limit, self._row_share_cap(w, rows_A, rows_room, -1.0 if direction < 0.0 else 1.0))
         ds = task.sigma - self._last_sigma
         moved = abs(ds) > 1e-7
         if self._has_last_w and moved:
@@ -185,26 +183,6 @@ class AxisSpeedCap:
             np.minimum(cap, room, out=cap)  # (continuous joints: inf room, no effect)
         cap /= absw
         return float(cap.min())
-
-    def _row_share_cap(self, w, rows_A, rows_room, sign: float) -> float:
-        """The axis speed at which the joint motion w moves no row with room (>= ``ROW_ROOM``)
-        faster than ``ROW_SHARE`` of the speed that makes it bind (``(A / dt) w sd <= room``):
-        the axis brakes (as the cap may ask, along itself) before the row's damper does. A
-        binding row's per-unit-speed approach ``A w`` grows as the arm moves and jumps where the
-        witness point switches (a capsule end passing a box edge: +16 % in one cycle, campaign
-        seed 10957 ur5); at the binding speed that is a deceleration no axis bound allows, and
-        the relaxed QP took the tool off its axis. The slack left absorbs such a jump."""
-        far = rows_room >= ROW_ROOM
-        if not far.any():
-            return math.inf
-        A = rows_A[far]
-        approach = A @ w
-        approach *= sign
-        scale = np.sqrt(np.einsum("ij,ij->i", A, A)) + 1e-300
-        hit = approach > 1e-9 * scale * math.sqrt(float(w @ w))
-        if not hit.any():
-            return math.inf
-        return float(np.min(rows_room[far][hit] / approach[hit])) * self.dt * ROW_SHARE
 
     def _constrained_motion(self, J, gamma, w, rows_A, rows_room, sign: float) -> float:
         """For the near obstacle rows that w (J^+ Gamma) would violate: the axis speed their
