@@ -36,6 +36,13 @@ from leadthrough.scenario.schema import scenario_from_dict
 
 DT = 0.004  # [s] the control period of _cap
 
+
+def campaign_metrics(seed: int, robots: dict) -> dict:
+    """metrics.json of the campaign's run ``seed`` (its robot checked against ``robots``)."""
+    robot = robot_for(seed, default_robots())
+    assert robot == robots[seed]
+    return run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot)).metrics
+
 # campaign seeds (robots: every bundled arm, seed % 8) whose true tool left its axis by
 # 0.11-0.16 mm with the old servo, their commanded tool staying on it
 # (1028 ur3: 44 cycles then, 20 with 3 w^2 / 16 at 40 Hz, 0 with the 60 Hz servo)
@@ -44,11 +51,9 @@ LAG_SEEDS = {1006: "xarm7", 1028: "ur3", 1064: "kinova", 1070: "xarm7", 1078: "x
 
 @pytest.mark.parametrize("seed", sorted(LAG_SEEDS), ids=lambda s: f"{s}-{LAG_SEEDS[s]}")
 def test_the_true_tool_stays_on_its_axis_while_an_axis_motion_slows(seed):
-    robot = robot_for(seed, default_robots())
-    assert robot == LAG_SEEDS[seed]
-    result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
-    assert result.metrics["status"] == "ok"
-    assert result.metrics["off_axis_cycles"] == 0
+    metrics = campaign_metrics(seed, LAG_SEEDS)
+    assert metrics["status"] == "ok"
+    assert metrics["off_axis_cycles"] == 0
 
 
 # 1000-run campaign (seed 10000) seeds whose true tool left its axis by 0.11-0.16 mm with a
@@ -61,12 +66,10 @@ HAND_SEEDS = {10012: "ur3", 10268: "ur3", 10176: "kinova", 10360: "kinova"}
 
 @pytest.mark.parametrize("seed", sorted(HAND_SEEDS), ids=lambda s: f"{s}-{HAND_SEEDS[s]}")
 def test_the_true_tool_stays_on_its_axis_while_the_hand_lets_go(seed):
-    robot = robot_for(seed, default_robots())
-    assert robot == HAND_SEEDS[seed]
-    result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
-    assert result.metrics["status"] == "ok"
-    assert result.metrics["off_axis_cycles"] == 0
-    assert result.metrics["qp_failures"] == 0  # the QP was optimal throughout: the lag was the servo's
+    metrics = campaign_metrics(seed, HAND_SEEDS)
+    assert metrics["status"] == "ok"
+    assert metrics["off_axis_cycles"] == 0
+    assert metrics["qp_failures"] == 0  # the QP was optimal throughout: the lag was the servo's
 
 
 # seeds whose tool left its axis through the cap's continuous braking curve (1017, 1023) or a
@@ -76,12 +79,10 @@ STOP_SEEDS = {1017: "panda", 1023: "z1", 1081: "panda"}
 
 @pytest.mark.parametrize("seed", sorted(STOP_SEEDS), ids=lambda s: f"{s}-{STOP_SEEDS[s]}")
 def test_an_axis_motion_that_must_stop_stops_on_its_axis(seed):
-    robot = robot_for(seed, default_robots())
-    assert robot == STOP_SEEDS[seed]
-    result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
-    assert result.metrics["status"] == "ok"
-    assert result.metrics["off_axis_cycles"] == 0
-    assert result.metrics["collisions"] == 0 and result.metrics["joint_limit_violations"] == 0
+    metrics = campaign_metrics(seed, STOP_SEEDS)
+    assert metrics["status"] == "ok"
+    assert metrics["off_axis_cycles"] == 0
+    assert metrics["collisions"] == 0 and metrics["joint_limit_violations"] == 0
 
 
 def _cap(cls, qdd_max, q, q_max, deceleration):
@@ -177,10 +178,8 @@ BRAKE_SEEDS = {10463: "z1", 10839: "z1"}
 
 @pytest.mark.parametrize("seed", sorted(BRAKE_SEEDS), ids=lambda s: f"{s}-{BRAKE_SEEDS[s]}")
 def test_the_axis_brakes_before_a_joint_bound_must(seed):
-    robot = robot_for(seed, default_robots())
-    assert robot == BRAKE_SEEDS[seed]
-    result = run_scenario(scenario_from_dict(random_scenario(seed, robot)), model=model_for(robot))
-    assert result.metrics["status"] == "ok"
-    assert result.metrics["off_axis_cycles"] == 0
-    assert result.metrics["qp_failures"] == 0
-    assert result.metrics["collisions"] == 0 and result.metrics["joint_limit_violations"] == 0
+    metrics = campaign_metrics(seed, BRAKE_SEEDS)
+    assert metrics["status"] == "ok"
+    assert metrics["off_axis_cycles"] == 0
+    assert metrics["qp_failures"] == 0
+    assert metrics["collisions"] == 0 and metrics["joint_limit_violations"] == 0
