@@ -60,6 +60,8 @@ def resynchronised(py, nat, dt: float) -> dict:
     first = first_difference(py[0], others, atol=T.TOL, rtol=T.TOL)
     cond, held = py[0]["cond_J"], py[0]["cond_held"]
     over = np.flatnonzero((du > T.u_tolerance(dt)) | (dqd > T.TOL) | (dq > T.TOL))
+    # the kappa the tolerance uses: cycle_kappa, raised to the 1e-9 floor's where that is larger
+    # (so the ratio below is 10 dqd / 1e-9 there, and <= CONDITIONING_SAFETY means within tolerance)
     kappa = T.cycle_tolerance(py[0]) / (T.CONDITIONING_SAFETY * T.EPS * float(py[0]["qd_max"]))
     k = int(du.argmax())
     try:

@@ -289,3 +289,29 @@ def test_the_dense_check_measures_the_controllers_link_geometry(panda):
         Replayer(with_geometry("capsules", between)).plan(program)
     with pytest.raises(ReplayRefused, match=r"'turn'.*convex body of panda_link\d would come within"):
         Replayer(with_geometry("convex", convex + 0.01)).plan(program)
+
+
+def test_the_convex_check_takes_the_joint_coordinates_of_any_arm(my_arm):
+    """An arm with a continuous joint (Pinocchio's configuration is longer than q): the convex
+    check measures the bodies at q, the distance coal gives at the start pose."""
+    import pinocchio as pin
+
+    from leadthrough.controller import ControllerConfig
+    from leadthrough.motion.distances import DistanceQuery
+    from leadthrough.sim import PlantConfig
+
+    assert my_arm.pin_model.nq > my_arm.n
+    q = np.zeros(my_arm.n)
+    data = my_arm.new_data()
+    pin.forwardKinematics(my_arm.pin_model, data, my_arm.configuration(q))
+    tcp = my_arm.tcp_pose(q).position
+    box = BoxObstacle(center=tcp + [0.0, 0.0, 0.2], size=[0.05, 0.05, 0.05])  # above the upright arm
+    convex = float(DistanceQuery(my_arm, [box], witnesses=False, geometry="convex")
+                   .compute_from_kinematics(data).distance.min())
+    cfg = ControllerConfig(safety=SafetyConfig(clearance=0.5 * convex, link_geometry="convex"))
+    setup = ReplaySetup(model=my_arm, controller=cfg, plant=PlantConfig(), obstacles=(box,), start=q)
+    q1 = q.copy()
+    q1[0] += 0.05  # the continuous joint turns the arm about its axis: the distance stays
+    move = Replayer(setup).plan(program_from_waypoints("p", my_arm, [_waypoint(my_arm, "turn", q1)]))[0]
+    assert move.check.min_distance <= convex + 1e-9  # the start pose is a sample
+    assert move.check.min_distance == pytest.approx(convex, abs=2e-3)

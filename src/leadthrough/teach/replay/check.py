@@ -81,7 +81,7 @@ class PathChecker:
         self.geometry = setup.controller.safety.geometry
         self._query = (DistanceQuery(self.model, setup.obstacles, witnesses=False, geometry=self.geometry)
                        if setup.obstacles else None)
-        self._data = self.model.pin_model.createData() if self.geometry == "convex" else None
+        self._data = self.model.new_data() if self.geometry == "convex" else None
 
     def sample_path(self, move: PlannedMove) -> None:
         """Sample the move so that no capsule end point travels more than check_resolution
@@ -130,7 +130,7 @@ class PathChecker:
     def _distances(self, q: np.ndarray, segments: np.ndarray):
         if self._data is None:
             return self._query.compute(segments)
-        pin.forwardKinematics(self.model.pin_model, self._data, q)
+        pin.forwardKinematics(self.model.pin_model, self._data, self.model.configuration(q))
         return self._query.compute_from_kinematics(self._data)
 
     def check_limits(self, move: PlannedMove) -> None:
