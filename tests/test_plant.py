@@ -1,5 +1,6 @@
 """The MuJoCo plant: dynamics agree with the Pinocchio model, the servo holds, pushes are felt."""
 
+from dataclasses import replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -133,8 +134,11 @@ def test_config_errors_name_the_field():
 
 def test_the_default_servo_bandwidth_fits_the_plant_rate():
     """60 Hz by default; a plant too slow for it gets rate_hz / 10 instead of an error."""
-    assert PlantConfig().servo_bandwidth_hz == 60.0
-    assert PlantConfig(rate_hz=500).servo_bandwidth_hz == 50.0
-    assert PlantConfig(rate_hz=500, servo_bandwidth_hz=20.0).servo_bandwidth_hz == 20.0
+    assert PlantConfig().servo_bandwidth == 60.0
+    assert PlantConfig(rate_hz=500).servo_bandwidth == 50.0
+    assert PlantConfig(rate_hz=500, servo_bandwidth_hz=20.0).servo_bandwidth == 20.0
+    # the default follows the rate through dataclasses.replace (it is not stored)
+    assert replace(PlantConfig(rate_hz=500), rate_hz=1000.0).servo_bandwidth == 60.0
+    assert replace(PlantConfig(rate_hz=1000), rate_hz=300.0).servo_bandwidth == 30.0
     with pytest.raises(ConfigError, match=r"plant.servo_bandwidth_hz = 60: must be <= rate_hz / 10 = 50"):
         PlantConfig(rate_hz=500, servo_bandwidth_hz=60)

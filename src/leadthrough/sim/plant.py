@@ -43,7 +43,7 @@ class PlantConfig:
         encoder_noise: [rad] std of the measured joint position noise.
         velocity_noise: [rad/s] std of the measured joint velocity noise.
         servo_bandwidth_hz: [Hz] bandwidth of each joint's velocity loop (see :class:`JointServo`);
-            None: :data:`SERVO_BANDWIDTH_HZ`, or ``rate_hz`` / 10 if that is lower.
+            None: the default for ``rate_hz`` (:attr:`servo_bandwidth`).
         seed: seed of the perturbations and noise.
     """
 
@@ -67,7 +67,7 @@ class PlantConfig:
         _checks.integer("plant.seed", self.seed, 0)
         limit = SERVO_RATE_SHARE * self.rate_hz
         if self.servo_bandwidth_hz is None:
-            object.__setattr__(self, "servo_bandwidth_hz", min(SERVO_BANDWIDTH_HZ, limit))
+            return
         _checks.positive("plant.servo_bandwidth_hz", self.servo_bandwidth_hz)
         if self.servo_bandwidth_hz > limit:
             raise ConfigError("plant.servo_bandwidth_hz", self.servo_bandwidth_hz,
@@ -77,6 +77,15 @@ class PlantConfig:
     @property
     def dt(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def servo_bandwidth(self) -> float:
+        """[Hz] the servo's bandwidth in use: ``servo_bandwidth_hz``, or when that is None
+        :data:`SERVO_BANDWIDTH_HZ`, or ``rate_hz`` / 10 if that is lower. Resolved on every read,
+        so ``dataclasses.replace(config, rate_hz=...)`` gets the new rate's default."""
+        if self.servo_bandwidth_hz is not None:
+            return self.servo_bandwidth_hz
+        return min(SERVO_BANDWIDTH_HZ, SERVO_RATE_SHARE * self.rate_hz)
 
 
 @dataclass
@@ -123,7 +132,7 @@ class Plant:
         self._set_truth()
         self._index_model()
 
-        self.servo = JointServo(model, config.servo_bandwidth_hz, self.dt)
+        self.servo = JointServo(model, config.servo_bandwidth, self.dt)
         self._tau_cmd = np.zeros(n)
 
         self._wrench = np.zeros(6)
