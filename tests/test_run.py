@@ -116,6 +116,55 @@ def test_an_unstable_simulation_fails_the_run_in_one_line(tmp_path, capfd, monke
     assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
+@pytest.mark.parametrize("plant", ["compiled", "python"])
+def test_a_mujoco_error_in_a_period_fails_the_run_in_one_line(plant, tmp_path, capfd, monkeypatch):
+    """MuJoCo reports an error inside mj_step through mju_error, whose default handler prints
+    it and ends the process; a control callback that raises is reported that way. Either
+    plant period (compiled or the Python loop) turns it into the robot's fault: the run ends
+    as a robot error in one line with its files written, at the period it happened in."""
+    import mujoco
+
+    from leadthrough.sim.native_period import NativePeriod
+    from leadthrough.sim.sim_robot import SimRobot
+
+    if plant == "python":
+        monkeypatch.setenv("LEADTHROUGH_PYTHON_PLANT", "1")
+    calls = []
+    original = NativePeriod.run
+
+    def counted(self):
+        calls.append(1)
+        return original(self)
+
+    monkeypatch.setattr(NativePeriod, "run", counted)
+
+    def control(m, d):
+        if d.time > 0.1:
+            raise ValueError("the test's control callback failed")
+
+    start = SimRobot.start
+
+    def start_then_fail_later(self):  # (MuJoCo's compiler would call it too)
+        first = start(self)
+        mujoco.set_mjcb_control(control)
+        return first
+
+    monkeypatch.setattr(SimRobot, "start", start_then_fail_later)
+    try:
+        result = run_inprocess(["run", str(_write(tmp_path, SHORT)), "--out", str(tmp_path / "o"), "--quiet"], capfd)
+    finally:
+        mujoco.set_mjcb_control(None)
+    assert (len(calls) > 0) == (plant == "compiled")
+    assert_one_line(result, "run", 1, r"^leadthrough run: failed: the simulation failed at t = 0.1 s: ValueError: "
+                                      r"the test's control callback failed; wrote metrics.json, log.csv, .* to .*o "
+                                      r"\(status 'robot_error'\)$", kind="failed")
+    metrics = json.loads((tmp_path / "o" / "metrics.json").read_text())
+    assert metrics["status"] == "robot_error"
+    assert metrics["cycles"] == 26  # the 26th period (0.1 s to 0.104 s) failed; the loop stopped there
+    assert [e["kind"] for e in metrics["events"] if e["kind"] in ("simulation_unstable", "robot_error")] == \
+        ["simulation_unstable", "robot_error"]
+
+
 def test_capsules_inside_the_clearance_at_the_start_are_reported_not_refused(panda):
     """The contract's example starts with panda_link5's capsule 12 mm from its pillar while
     the arm itself is 72 mm away: allowed, and noted."""

@@ -26,6 +26,20 @@ const char* kBuffers[] = {"table", "lags", "q_ref", "qd_ref", "qdd_ref", "qd_lo"
                           "qpos", "qvel", "ctrl", "applied", "tau_cmd", "tau_ext_true", "wrench", "joint_torque",
                           "q_meas", "qd_meas", "tau_meas", "obstacle_geom", "qacc", "state_bound"};
 constexpr std::size_t kCount = sizeof(kBuffers) / sizeof(kBuffers[0]);
+
+// A MuJoCo error inside the period raises what mujoco.mj_step raises for it: the Python
+// exception of a callback that failed (MuJoCo reports that as its error), else mujoco.FatalError.
+template <class Call>
+auto as_mujoco_errors(Call&& call) -> decltype(call()) {
+  try {
+    return call();
+  } catch (const MujocoError& e) {
+    if (PyErr_Occurred()) throw nb::python_error();
+    nb::object fatal = nb::module_::import_("mujoco").attr("FatalError");
+    PyErr_SetString(fatal.ptr(), e.what());
+    throw nb::python_error();
+  }
+}
 }  // namespace
 
 void bind_plant(nb::module_& m) {
@@ -42,10 +56,11 @@ void bind_plant(nb::module_& m) {
              for (std::size_t i = 0; i < kCount; ++i)
                if (buffers[i] == 0) throw std::invalid_argument(std::string("PlantPeriod buffer ") + kBuffers[i] +
                                                                 " = 0: must be an array's address");
-             if (functions.size() != 8)
+             if (functions.size() != 10)
                throw std::invalid_argument("PlantPeriod functions: " + std::to_string(functions.size()) +
-                                           " addresses, must be 8 (mj_step, mj_applyFT, dgemv, dgesv, "
-                                           "mj_kinematics, mj_comPos, mj_comVel, mj_objectVelocity)");
+                                           " addresses, must be 10 (mj_step, mj_applyFT, dgemv, dgesv, "
+                                           "mj_kinematics, mj_comPos, mj_comVel, mj_objectVelocity, "
+                                           "_mjPRIVATE_setTlsLogHandler, _mjPRIVATE_getGlobalLogHandler)");
              for (auto f : functions)
                if (!f) throw std::invalid_argument("PlantPeriod: a function address is 0");
              if (!model || !data) throw std::invalid_argument("PlantPeriod: model and data must be addresses, not 0");
@@ -64,7 +79,9 @@ void bind_plant(nb::module_& m) {
              const Functions f{reinterpret_cast<MjStepFn>(functions[0]), reinterpret_cast<MjApplyFTFn>(functions[1]),
                                reinterpret_cast<DgemvFn>(functions[2]), reinterpret_cast<DgesvFn>(functions[3]),
                                reinterpret_cast<MjFn>(functions[4]), reinterpret_cast<MjFn>(functions[5]),
-                               reinterpret_cast<MjFn>(functions[6]), reinterpret_cast<MjObjectVelocityFn>(functions[7])};
+                               reinterpret_cast<MjFn>(functions[6]), reinterpret_cast<MjObjectVelocityFn>(functions[7]),
+                               reinterpret_cast<SetLogHandlerFn>(functions[8]),
+                               reinterpret_cast<GetLogHandlerFn>(functions[9])};
              new (self) PlantPeriod(at<const mjModel>(model), at<mjData>(data), n, steps, tcp_body, noisy,
                                     has_obstacles, b, f);
            },
@@ -74,9 +91,11 @@ void bind_plant(nb::module_& m) {
            [](PlantPeriod& self, std::uintptr_t wrenches, std::uintptr_t reset, std::uintptr_t B,
               std::uintptr_t tau_ff, std::uintptr_t integral, double t_ref, int prepared, std::uintptr_t noise,
               bool disturbed) {
-             const PeriodResult r = self.run(at<const double>(wrenches), at<const uint8_t>(reset),
-                                             at<const double>(B), at<const double>(tau_ff), at<double>(integral),
-                                             t_ref, prepared, at<const double>(noise), disturbed);
+             const PeriodResult r = as_mujoco_errors([&] {
+               return self.run(at<const double>(wrenches), at<const uint8_t>(reset), at<const double>(B),
+                               at<const double>(tau_ff), at<double>(integral), t_ref, prepared,
+                               at<const double>(noise), disturbed);
+             });
              return std::make_tuple(r.contact_steps, r.last_contacts, r.next, r.pushing, r.state_ok);
            },
            "wrenches"_a, "reset"_a, "B"_a, "tau_ff"_a, "integral"_a, "t_ref"_a, "prepared"_a, "noise"_a, "disturbed"_a)
@@ -84,7 +103,8 @@ void bind_plant(nb::module_& m) {
           "tcp_state",
           [](PlantPeriod& self, double synced_time, std::uintptr_t position, std::uintptr_t rotation,
              std::uintptr_t twist) {
-            return self.tcp_state(synced_time, at<double>(position), at<double>(rotation), at<double>(twist));
+            return as_mujoco_errors(
+                [&] { return self.tcp_state(synced_time, at<double>(position), at<double>(rotation), at<double>(twist)); });
           },
           "synced_time"_a, "position"_a, "rotation"_a, "twist"_a);
 }

@@ -1,6 +1,8 @@
 #include "plant_period.hpp"
 
 #include <cmath>
+#include <csetjmp>
+#include <cstdio>
 #include <cstring>
 #include <stdexcept>
 
@@ -18,6 +20,49 @@ inline double np_clip(double x, double lo, double hi) {
 // np.minimum / np.maximum against a limit that is never NaN: a NaN passes
 inline double np_minimum(double a, double b) { return (std::isnan(a) || a < b) ? a : b; }
 inline double np_maximum(double a, double b) { return (std::isnan(a) || a > b) ? a : b; }
+
+// MuJoCo's errors inside a period come back here instead of ending the process: a thread-local
+// log handler jumps back to guarded() (mujoco's Python bindings catch them the same way, since
+// no C++ exception may unwind through MuJoCo's C frames); other messages go on as before.
+thread_local std::jmp_buf error_jump;
+thread_local char error_message[1200];
+thread_local mjfLogHandler forward_handler = nullptr;
+
+void on_mujoco_message(const mjLogMessage* msg) {
+  if (msg->level != mjLOG_ERROR) {
+    if (forward_handler != nullptr) forward_handler(msg);
+    return;
+  }
+  if (msg->func != nullptr)
+    std::snprintf(error_message, sizeof error_message, "%s: %s", msg->func, msg->subject);
+  else
+    std::snprintf(error_message, sizeof error_message, "%s", msg->subject);
+  std::longjmp(error_jump, 1);
+}
+
+// body() with MuJoCo's errors turned into MujocoError. Between setjmp and a jump back there is
+// no object with a destructor (body's frames are the period's plain loops and MuJoCo's C).
+template <class Body>
+auto guarded(const Functions& f, Body&& body) -> decltype(body()) {
+  const mjfLogHandler previous = f.set_tls_log_handler(&on_mujoco_message);
+  const mjfLogHandler forward_before = forward_handler;
+  forward_handler = previous != nullptr ? previous : f.global_log_handler();
+  if (setjmp(error_jump) == 0) {
+    try {
+      auto result = body();
+      forward_handler = forward_before;
+      f.set_tls_log_handler(previous);
+      return result;
+    } catch (...) {
+      forward_handler = forward_before;
+      f.set_tls_log_handler(previous);
+      throw;
+    }
+  }
+  forward_handler = forward_before;
+  f.set_tls_log_handler(previous);
+  throw MujocoError(error_message);
+}
 }  // namespace
 
 PlantPeriod::PlantPeriod(const mjModel* m, mjData* d, int n, int steps, int tcp_body, bool noisy,
@@ -90,6 +135,15 @@ void PlantPeriod::torque(double t, double t_ref, const double* B, const double* 
 }
 
 PeriodResult PlantPeriod::run(const double* wrenches, const uint8_t* reset, const double* B, const double* tau_ff,
+                              double* integral, double t_ref, int prepared, const double* noise, bool disturbed) {
+  return guarded(f_, [&] { return steps(wrenches, reset, B, tau_ff, integral, t_ref, prepared, noise, disturbed); });
+}
+
+double PlantPeriod::tcp_state(double synced_time, double* position, double* rotation, double* twist) {
+  return guarded(f_, [&] { return sync_tcp(synced_time, position, rotation, twist); });
+}
+
+PeriodResult PlantPeriod::steps(const double* wrenches, const uint8_t* reset, const double* B, const double* tau_ff,
                               double* integral, double t_ref, int prepared, const double* noise,
                               bool disturbed) {
   const int n = n_;
@@ -153,7 +207,7 @@ PeriodResult PlantPeriod::run(const double* wrenches, const uint8_t* reset, cons
   return result;
 }
 
-double PlantPeriod::tcp_state(double synced_time, double* position, double* rotation, double* twist) {
+double PlantPeriod::sync_tcp(double synced_time, double* position, double* rotation, double* twist) {
   if (synced_time != d_->time) {
     f_.kinematics(m_, d_);
     f_.com_pos(m_, d_);

@@ -7,10 +7,12 @@
 #pragma once
 
 #include <cstdint>
+#include <stdexcept>
 #include <vector>
 
 #include <mujoco/mjdata.h>
 #include <mujoco/mjmodel.h>
+#include <mujoco/mjtype.h>
 
 namespace leadthrough {
 
@@ -57,6 +59,10 @@ using DgesvFn = void (*)(const int64_t*, const int64_t*, double*, const int64_t*
                          int64_t*);
 using MjFn = void (*)(const mjModel*, mjData*);  // mj_kinematics, mj_comPos, mj_comVel
 using MjObjectVelocityFn = void (*)(const mjModel*, const mjData*, int, int, mjtNum*, int);
+// MuJoCo's thread-local log handler (set, returns the previous one) and its global one: the
+// functions mujoco's Python bindings wrap every call into MuJoCo with (python/mujoco/errors.h)
+using SetLogHandlerFn = mjfLogHandler (*)(mjfLogHandler);
+using GetLogHandlerFn = mjfLogHandler (*)();
 
 struct Functions {  // of the loaded libraries
   MjStepFn step;
@@ -65,6 +71,14 @@ struct Functions {  // of the loaded libraries
   DgesvFn dgesv;
   MjFn kinematics, com_pos, com_vel;
   MjObjectVelocityFn object_velocity;
+  SetLogHandlerFn set_tls_log_handler;
+  GetLogHandlerFn global_log_handler;
+};
+
+// An error MuJoCo raised inside a period (mju_error: its default handler would print it and end
+// the process). The message is "function: subject", as mujoco.FatalError's in Python.
+struct MujocoError : std::runtime_error {
+  using std::runtime_error::runtime_error;
 };
 
 struct PeriodResult {
@@ -86,6 +100,7 @@ class PlantPeriod {
   // integral (n,): the servo's integral [rad/s^2], advanced in place; t_ref [s]: the reference's
   // time; prepared: the servo's table rows that hold (JointServo._lags); noise (steps, 3, n): the
   // noise of the steps (noisy plant); disturbed: joint_torque is not zero.
+  // A MuJoCo error inside the period throws MujocoError (the state is then not to be trusted).
   PeriodResult run(const double* wrenches, const uint8_t* reset, const double* B, const double* tau_ff,
                    double* integral, double t_ref, int prepared, const double* noise, bool disturbed);
 
@@ -95,6 +110,9 @@ class PlantPeriod {
   double tcp_state(double synced_time, double* position, double* rotation, double* twist);
 
  private:
+  PeriodResult steps(const double* wrenches, const uint8_t* reset, const double* B, const double* tau_ff,
+                     double* integral, double t_ref, int prepared, const double* noise, bool disturbed);
+  double sync_tcp(double synced_time, double* position, double* rotation, double* twist);
   void torque(double t, double t_ref, const double* B, const double* tau_ff, double* integral);
 
   const mjModel* m_;

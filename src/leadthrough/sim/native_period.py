@@ -28,7 +28,8 @@ from .hand import ScriptedOperator
 @lru_cache(maxsize=1)
 def _functions() -> tuple[int, ...] | None:
     """Addresses of mj_step, mj_applyFT, numpy's cblas_dgemv and dgesv, mj_kinematics,
-    mj_comPos, mj_comVel and mj_objectVelocity, or None."""
+    mj_comPos, mj_comVel, mj_objectVelocity, and the thread-local and global log handler
+    functions that mujoco's own bindings catch MuJoCo's errors with, or None."""
     libs = os.path.join(os.path.dirname(os.path.dirname(np.__file__)), "numpy.libs")
     blas = glob.glob(os.path.join(libs, "libscipy_openblas64_*.so"))
     mj = glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*"))
@@ -39,7 +40,8 @@ def _functions() -> tuple[int, ...] | None:
         mj_lib = ctypes.CDLL(sorted(mj)[0], mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
         functions = (mj_lib.mj_step, mj_lib.mj_applyFT, blas_lib.scipy_cblas_dgemv64_, blas_lib.scipy_dgesv_64_,
                      mj_lib.mj_kinematics,
-                     mj_lib.mj_comPos, mj_lib.mj_comVel, mj_lib.mj_objectVelocity)
+                     mj_lib.mj_comPos, mj_lib.mj_comVel, mj_lib.mj_objectVelocity,
+                     mj_lib._mjPRIVATE_setTlsLogHandler, mj_lib._mjPRIVATE_getGlobalLogHandler)
     except (OSError, AttributeError):
         return None
     return tuple(ctypes.cast(f, ctypes.c_void_p).value for f in functions)

@@ -154,11 +154,15 @@ class SimRobot(RobotInterface):
         plant, hand, truth, meas = self.plant, self.hand, self.truth, self.measurement
         t = plant.time
         native = self._native_period
-        if native is not None and native.reads_truth():  # the TCP's pose and twist in one call
-            native.tcp_state()
-        else:
-            plant.tcp_pose_into(truth.tcp_position, truth.tcp_rotation)
-            plant.tcp_twist_into(truth.tcp_twist)
+        try:
+            if native is not None and native.reads_truth():  # the TCP's pose and twist in one call
+                native.tcp_state()
+            else:
+                plant.tcp_pose_into(truth.tcp_position, truth.tcp_rotation)
+                plant.tcp_twist_into(truth.tcp_twist)
+        except Exception as exc:  # noqa: BLE001 (a robot-side failure never raises out of read)
+            self._failed(t, exc)
+            return None
         self._tcp[:] = truth.tcp_position
         wrench = hand.at(t, self._tcp)
         self._hand_time = t  # (the period's first step, at this time, needs no new evaluation)
@@ -200,12 +204,24 @@ class SimRobot(RobotInterface):
             self._qd_hold[:] = command.qd_ref
         t_start = plant.time
         native = self._native_period
-        if native is not None and native.applies():
-            self.truth.contacts, state_ok = native.run()
-        else:
-            self.truth.contacts, state_ok = self._steps(hand), None
+        try:
+            if native is not None and native.applies():
+                self.truth.contacts, state_ok = native.run()
+            else:
+                self.truth.contacts, state_ok = self._steps(hand), None
+        except Exception as exc:  # noqa: BLE001 (a robot-side failure never raises out of write)
+            self._failed(t_start, exc)
+            return
         if self.fault is None:
             self._check_stability(t_start, state_ok)
+
+    def _failed(self, t_start: float, exc: Exception) -> None:
+        """The period's simulation raised (a MuJoCo error, a callback's exception, a singular
+        servo matrix): the simulated robot has failed, like a drive that faults. ``fault`` and
+        an event say why; the loop ends the session with a protective stop."""
+        reason = f"MuJoCo: {exc}" if isinstance(exc, mujoco.FatalError) else f"{type(exc).__name__}: {exc}"
+        self.fault = f"the simulation failed at t = {t_start:.4g} s: {reason}"
+        self._events.append(Event.of(t_start, EventKind.SIMULATION_UNSTABLE, reason=reason, t_end=t_start))
 
     def _steps(self, hand) -> int:
         """The plant steps of the period (the specification of NativePeriod.run); returns how
