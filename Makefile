@@ -40,8 +40,8 @@ demo: $(STAMP)
 TEST_ENV := LEADTHROUGH_BROWSER_TESTS=required LEADTHROUGH_RAY_TESTS=required
 test: $(STAMP) $(CHROMIUM)
 	$(VENV)/bin/lint-imports
-	$(TEST_ENV) $(PY) -m pytest -n 2 --dist loadfile -m "not serial"; bulk=$$?; \
-	$(TEST_ENV) $(PY) -m pytest -m serial; serial=$$?; \
+	$(TEST_ENV) $(PY) -m pytest -n 2 --dist loadfile -m "not serial" --durations=15; bulk=$$?; \
+	$(TEST_ENV) $(PY) -m pytest -m serial --durations=10; serial=$$?; \
 	test $$bulk -eq 0 -a $$serial -eq 0
 
 # Measures only (no pass/fail); writes bench/results.json, bench/README.md, bench/profile.txt.
