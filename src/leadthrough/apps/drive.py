@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import copy
 import json
-import math
 import signal
 import threading
 from dataclasses import dataclass, field
@@ -26,18 +25,16 @@ from pathlib import Path
 
 import numpy as np
 
-from ..controller import BLOCKS
 from ..events import Event
 from ..io.files import json_safe
 from ..io.output_dir import OutputDirectory
-from ..loop import EventLog, LoopObserver, LoopResult
+from ..loop import LoopObserver, LoopResult
 from ..motion.stage import MotionStatus
 from ..scenario.metrics import compute_metrics
 from ..scenario.robot_setup import RobotSession, robot_session
-from ..scenario.runlog import RunLog, RunLogger
-from ..scenario.runner import STATE_NAMES, STATUS_NAMES, ProgressBar
+from ..scenario.runlog import RunLog
+from ..scenario.runner import STATE_NAMES, STATUS_NAMES, RunWatchers
 from ..scenario.schema import Scenario
-from ..teach.store import StoreObserver, StoreRecorder
 from .interrupts import deferred_interrupt
 from .run import DERIVED_FILES
 
@@ -101,23 +98,10 @@ def run_drive(scenario: Scenario, out: Path | OutputDirectory, *, hand=None, pro
     flag (default: the scenario's ``[[operator]]`` entries)."""
     directory = out if isinstance(out, OutputDirectory) else open_drive_directory(out)
     session = session or robot_session(scenario, hand=hand, progress=progress)
-    model, cfg = session.model, scenario.controller
     _warm_up(session)
-    cycles = int(math.floor(scenario.duration * cfg.rate_hz + 1e-9))
-    log = RunLog(cycles, model.n, model.joint_names, BLOCKS)
-    store = None
-    if scenario.store:
-        store = StoreObserver(StoreRecorder(scenario.store, model, name=scenario.name,
-                                            source=str(scenario.source) if scenario.source else None))
-    event_log = EventLog(*(s for s in (store,) if s is not None))
-    watchers: list[LoopObserver] = [RunLogger(log, model)]
-    if store is not None:
-        watchers.append(store)
-    watchers.append(event_log)
-    if progress:
-        watchers.append(ProgressBar(cycles, scenario.name))
-    watchers += list(observers)
-    loop = session.loop(watchers, real_time=True)
+    w = RunWatchers.of(scenario, session.model, progress=progress, observers=observers)
+    cycles, log, store, event_log = w.cycles, w.log, w.store, w.event_log
+    loop = session.loop(w.watchers, real_time=True)
     with _Interrupt() as interrupt:
         result = loop.run(cycles, should_stop=lambda: interrupt.requested)
     interrupted = interrupt.requested or result.status == "interrupted"

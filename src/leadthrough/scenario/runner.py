@@ -112,6 +112,37 @@ class Session:
                            observers)
 
 
+@dataclass
+class RunWatchers:
+    """What watches a run's loop (``run`` and ``drive`` alike): its log of ``cycles`` cycles,
+    the ``[[store]]`` recorder (None without one), the event log, and ``watchers``, all of
+    them in the order the loop hands them each cycle (the user's ``observers`` last)."""
+
+    cycles: int
+    log: RunLog
+    store: StoreObserver | None
+    event_log: EventLog
+    watchers: list[LoopObserver]
+
+    @classmethod
+    def of(cls, scenario: Scenario, model: RobotModel, *, progress: bool = False, observers=()) -> "RunWatchers":
+        cycles = int(math.floor(scenario.duration * scenario.controller.rate_hz + 1e-9))
+        log = RunLog(cycles, model.n, model.joint_names, BLOCKS)
+        store = None
+        if scenario.store:
+            store = StoreObserver(StoreRecorder(scenario.store, model, name=scenario.name,
+                                                source=str(scenario.source) if scenario.source else None))
+        event_log = EventLog(*(s for s in (store,) if s is not None))
+        watchers: list[LoopObserver] = [RunLogger(log, model)]
+        if store is not None:
+            watchers.append(store)
+        watchers.append(event_log)
+        if progress:
+            watchers.append(ProgressBar(cycles, scenario.name))
+        watchers += list(observers)
+        return cls(cycles, log, store, event_log, watchers)
+
+
 def build_session(scenario: Scenario, *, model: RobotModel | None = None, friction=None, observer_model=None,
                   recorder=None, tracer=None, cache: Path | None = None, progress: bool = False,
                   parameters_from: Path | None = None) -> Session:
@@ -156,22 +187,10 @@ def run_scenario(scenario: Scenario, *, progress: bool = False, friction=None, o
     session = build_session(scenario, model=model, friction=friction, observer_model=observer_model,
                             recorder=recorder, tracer=tracer, cache=cache, progress=progress,
                             parameters_from=parameters_from)
-    model, cfg = session.model, scenario.controller
-    cycles = int(math.floor(scenario.duration * cfg.rate_hz + 1e-9))
-    log = RunLog(cycles, model.n, model.joint_names, BLOCKS)
-    store = None
-    if scenario.store:
-        store = StoreObserver(StoreRecorder(scenario.store, model, name=scenario.name,
-                                            source=str(scenario.source) if scenario.source else None))
-    event_log = EventLog(*(s for s in (store,) if s is not None))
-    watchers: list[LoopObserver] = [RunLogger(log, model)]
-    if store is not None:
-        watchers.append(store)
-    watchers.append(event_log)
-    if progress:
-        watchers.append(ProgressBar(cycles, scenario.name))
-    watchers += list(observers)
-    loop_result = session.loop(watchers).run(cycles)
+    model = session.model
+    w = RunWatchers.of(scenario, model, progress=progress, observers=observers)
+    cycles, log, store, event_log = w.cycles, w.log, w.store, w.event_log
+    loop_result = session.loop(w.watchers).run(cycles)
     events = event_log.events
     status = "ok" if loop_result.status == "ok" else loop_result.status
     metrics = compute_metrics(
