@@ -32,7 +32,7 @@ from ..estimation.identification import IdentificationConfig
 from ..io.files import write_text_atomic
 from ..io.joint_log_csv import write_csv
 from ..loop import ControlLoop, LoopObserver
-from ..motion.braking_qp import brake_joints
+from ..motion.braking_qp import brake_reference
 from ..motion.stage import MotionStatus
 from ..robot.model import RobotModel
 from ..scenario.robot_setup import build_robot, clock_for, native_rate
@@ -168,12 +168,8 @@ class ExcitationPlayer:
             self.done = True
 
     def _brake(self) -> None:
-        cmd, dt = self.command, self.dt
-        brake_joints(cmd.qd_ref, dt, self._u_lo, self._u_hi, cmd.u)
-        cmd.q_ref += dt * cmd.qd_ref + (0.5 * dt * dt) * cmd.u
-        cmd.qd_ref += dt * cmd.u
-        if not np.abs(cmd.qd_ref).max() > 1e-12:
-            cmd.qd_ref[:] = 0.0
+        cmd = self.command
+        if brake_reference(cmd.q_ref, cmd.qd_ref, cmd.u, self.dt, self._u_lo, self._u_hi):
             self.done = True
 
 

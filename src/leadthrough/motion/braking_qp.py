@@ -25,6 +25,19 @@ def brake_joints(qd: np.ndarray, dt: float, u_lower: np.ndarray, u_upper: np.nda
     return out
 
 
+def brake_reference(q_ref: np.ndarray, qd_ref: np.ndarray, u: np.ndarray, dt: float, u_lower: np.ndarray,
+                    u_upper: np.ndarray) -> bool:
+    """One period of a reference braking to rest (:func:`brake_joints`), integrated in place
+    by eqs. (28), (29): q_ref [rad], qd_ref [rad/s], u [rad/s^2]. True once it is at rest."""
+    brake_joints(qd_ref, dt, u_lower, u_upper, u)
+    q_ref += dt * qd_ref + (0.5 * dt * dt) * u
+    qd_ref += dt * u
+    if not np.abs(qd_ref).max() > 1e-12:
+        qd_ref[:] = 0.0
+        return True
+    return False
+
+
 class BrakingQP:
     def __init__(self, n: int, dt: float, max_obstacle_rows: int, backend: str, recorder=None):
         self.n = n

@@ -27,7 +27,7 @@ from ...controller.command import Command, Measurement, Status, overall_status
 from ...controller.supervisor import Outcome, Supervisor, SupervisorConfig
 from ...events import Event
 from ...loop.observer import LoopObserver
-from ...motion.braking_qp import brake_joints
+from ...motion.braking_qp import brake_reference
 from ...motion.distances import DistanceQuery
 from ...motion.stage import MotionStatus
 from ...robot.model import RobotModel
@@ -173,12 +173,8 @@ class TrajectoryPlayer:
 
     def _brake(self) -> None:
         """Every joint to rest within its acceleration limit, then hold."""
-        cmd, dt = self.command, self.dt
-        brake_joints(cmd.qd_ref, dt, self._u_lo, self._u_hi, cmd.u)
-        cmd.q_ref += dt * cmd.qd_ref + (0.5 * dt * dt) * cmd.u
-        cmd.qd_ref += dt * cmd.u
-        if not np.abs(cmd.qd_ref).max() > 1e-12:
-            cmd.qd_ref[:] = 0.0
+        cmd = self.command
+        if brake_reference(cmd.q_ref, cmd.qd_ref, cmd.u, self.dt, self._u_lo, self._u_hi):
             self.done = True
 
 
