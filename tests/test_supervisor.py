@@ -159,31 +159,40 @@ def test_reset_starts_a_session_like_a_new_controller(panda, controller):
         assert np.array_equal(qa, b.q_ref) and a.state == b.state and a.safety == b.safety
 
 
-adversarial = st.one_of(st.floats(allow_nan=True, allow_infinity=True),
-                        st.sampled_from([0.0, -0.0, 1e300, -1e300, 1e-300, 3.0, -3.0, 100.0]))
-plausible_step = st.floats(-1e-3, 1e-3)
+SPECIAL = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 1e300, -1e300, 1e-300, 5e-324,
+                    np.finfo(float).max, 3.0, -3.0, 100.0])
+
+
+def adversarial(rng: np.random.Generator, n: int) -> np.ndarray:
+    """n values, each a special one (not-a-number, infinities, signed zeros, huge, tiny,
+    subnormal, plausible) or a float of any sign and magnitude 1e-300..1e300."""
+    wide = rng.standard_normal(n) * 10.0 ** rng.uniform(-300.0, 300.0, n)
+    return np.where(rng.random(n) < 0.5, SPECIAL[rng.integers(0, SPECIAL.size, n)], wide)
 
 
 @settings(max_examples=10_000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_random_and_adversarial_measurements_never_raise(panda, controller, data):
     """Every example is a new session (reset) with time increasing by one period per sample,
-    unless the draw corrupts it; plausible samples are a continuous walk near home."""
+    unless the draw corrupts it; plausible samples are a continuous walk near home.
+    Hypothesis draws each sample's kind, time and flags; the vectors come from a generator
+    it seeds (drawing 21 floats a sample element by element cost 90 % of the test's time)."""
     n = panda.n
     controller.reset(panda.home)
     meas = Measurement.zeros(n)
     q = np.array(panda.home)
     t = 0.0  # the latest finite time stamp so far
+    rng = np.random.default_rng(data.draw(st.integers(0, 2 ** 63 - 1)))
     for k in range(data.draw(st.integers(1, 6))):
         mode = data.draw(st.sampled_from(["plausible", "plausible", "garbage", "mixed"]))
         if mode == "plausible":
-            q = q + np.array(data.draw(st.lists(plausible_step, min_size=n, max_size=n)))
+            q = q + rng.uniform(-1e-3, 1e-3, n)
             meas.q[:] = q
-            meas.qd[:] = data.draw(st.lists(st.floats(-0.2, 0.2), min_size=n, max_size=n))
-            meas.tau[:] = panda.gravity(q) + np.array(data.draw(st.lists(st.floats(-10, 10), min_size=n, max_size=n)))
+            meas.qd[:] = rng.uniform(-0.2, 0.2, n)
+            meas.tau[:] = panda.gravity(q) + rng.uniform(-10.0, 10.0, n)
         else:
             for arr in (meas.q, meas.qd, meas.tau):
-                arr[:] = data.draw(st.lists(adversarial, min_size=n, max_size=n))
+                arr[:] = adversarial(rng, n)
             if mode == "mixed":
                 meas.q[:] = q
         good_time = data.draw(st.booleans()) or mode == "plausible"
