@@ -183,3 +183,48 @@ def test_the_axis_brakes_before_a_joint_bound_must(seed):
     assert metrics["off_axis_cycles"] == 0
     assert metrics["qp_failures"] == 0
     assert metrics["collisions"] == 0 and metrics["joint_limit_violations"] == 0
+
+
+# 1000-run campaign (seed 10000) seeds whose commanded tool left its axis where an obstacle row
+# with room (>= ROW_ROOM) tightened within a cycle: the row's approach per unit axis speed c w
+# rose by 16 % in one cycle as a witness point switched (10957 ur5, no null space) or the
+# null space already held the row at full speed (10614 xarm7); the cap now looks at every row
+# the joint motion would make bind below it (before: 12 and 28 off-axis cycles)
+ROW_SEEDS = {10614: "xarm7", 10957: "ur5"}
+
+
+@pytest.mark.parametrize("seed", sorted(ROW_SEEDS), ids=lambda s: f"{s}-{ROW_SEEDS[s]}")
+def test_the_axis_slows_before_a_row_with_room_binds(seed):
+    metrics = campaign_metrics(seed, ROW_SEEDS)
+    assert metrics["status"] == "ok"
+    assert metrics["off_axis_cycles"] == 0
+    assert metrics["qp_failures"] == 0
+    assert metrics["collisions"] == 0 and metrics["joint_limit_violations"] == 0
+
+
+def _row_cap(cls, c, room):
+    """Three joints, the axis moving joints 1 and 2 alike (J x = q1 + q2: w = (0.5, 0.5, 0)),
+    one obstacle row ``c qd <= room`` (A = dt c)."""
+    cap = cls([-10.0] * 3, [10.0] * 3, [5.0] * 3, [50.0] * 3, DT)
+    J = np.zeros((6, 3))
+    J[0, :2] = 1.0
+    task = TaskTarget(gamma=np.array([1.0, 0, 0, 0, 0, 0]), sigma_dot=0.1, sigma_dot_ref=0.1)
+    A = np.ascontiguousarray(DT * np.asarray(c, dtype=float)[None, :])
+    return cap.update(J, np.zeros(3), task, 1.25, A, np.array([room]))
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_a_row_the_null_space_holds_caps_the_axis_at_the_holding_speed(backend):
+    """A row on joint 1 alone (c = (1, 0, 0), c w = 0.5): the null space (1, -1, 0) holds it at
+    its damper's speed, qd = (room, sd - room, 0), so joint 2 reaches its velocity share
+    (2.5 rad/s) at sd = 2.5 + room; w alone would bind at room / 0.5, and the joints' cap of w
+    is 2.5 / 0.5 = 5 m/s. A row the null space cannot touch (c = (1, 1, 0), c w = 1) caps the
+    axis at ROW_SHARE of its binding speed."""
+    from leadthrough.motion.axis_speed_cap import ROW_SHARE
+    cls = AxisSpeedCap
+    if backend == "native":
+        from leadthrough.motion.native import NativeAxisSpeedCap as cls
+    room = 0.01
+    assert _row_cap(cls, [1.0, 0.0, 0.0], room) == pytest.approx(AXIS_SPEED_SHARE * 5.0 + room, rel=1e-8)
+    assert _row_cap(cls, [1.0, 1.0, 0.0], room) == pytest.approx(ROW_SHARE * room / 1.0, rel=1e-8)
+    assert _row_cap(cls, [-1.0, 0.0, 0.0], room) == pytest.approx(AXIS_SPEED_SHARE * 5.0 / 0.5, rel=1e-8)

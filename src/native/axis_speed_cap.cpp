@@ -30,11 +30,12 @@ AxisSpeedCap::AxisSpeedCap(int n_, const double* q_min_, const double* q_max_, c
   qd_share_ = AXIS_SPEED_SHARE * Eigen::Map<const Eigen::VectorXd>(qd_max, n);
   qdd_share_ = AXIS_SPEED_SHARE * Eigen::Map<const Eigen::VectorXd>(qdd_max, n);
   step_margin_ = (dt * dt) * Eigen::Map<const Eigen::VectorXd>(qdd_max, n);   // [rad] twice (26c)'s worst-case step
-  for (Eigen::VectorXd* v : {&w_, &last_w_, &dw_, &absw_, &cap_, &room_, &decel_, &rhs_, &x_, &w_held_, &c_})
+  for (Eigen::VectorXd* v : {&w_, &last_w_, &dw_, &absw_, &cap_, &room_, &decel_, &rhs_, &x_, &w_held_, &c_, &k_row_, &h_row_})
     v->setZero(n);
   JJt_.setZero();
   x6_.setZero();
   residual_.setZero();
+  ja6_.setZero();
   normal_.setZero(n, n);
   llt_.compute(Eigen::MatrixXd::Identity(n, n));   // sizes its workspace here, not in the cycle
 }
@@ -66,6 +67,7 @@ double AxisSpeedCap::update(const double* J_, const double* q, const double* gam
         limit = row_cap;
       }
     }
+    limit = py_min(limit, row_holds(J, w_, q, direction, deceleration, rows, rows_A, rows_room, limit));
   }
   const double ds = sigma - last_sigma_;
   const bool moved = std::fabs(ds) > 1e-7;
@@ -115,6 +117,50 @@ double AxisSpeedCap::joint_cap(const Eigen::VectorXd& w, const double* q, double
     cap_[i] = cap / absw;
   }
   return np_min_of(cap_);
+}
+
+double AxisSpeedCap::row_holds(const Eigen::Map<const RowMat6X>& J, const Eigen::VectorXd& w, const double* q,
+                               double direction, double deceleration, int rows, const double* rows_A,
+                               const double* rows_room, double limit) {
+  // each row with room on its own: ROW_SHARE of its binding speed along w, or the fastest
+  // speed at which the null space holds it at its damper's speed (axis_speed_cap.py: _row_holds)
+  double cap = INF;
+  const double sign = direction < 0.0 ? -1.0 : 1.0;
+  const double w_norm = std::sqrt(w.squaredNorm());
+  for (int r = 0; r < rows; ++r) {
+    const double room = rows_room[r];
+    if (!(room >= ROW_ROOM)) continue;
+    const Eigen::Map<const Eigen::VectorXd> a(rows_A + static_cast<std::ptrdiff_t>(r) * n, n);
+    const double aw = a.dot(w);
+    const double approach = aw * sign;
+    const double scale = std::sqrt(a.squaredNorm()) + 1e-300;
+    if (!(approach > 1e-9 * scale * w_norm)) continue;
+    double bound = ROW_SHARE * room * dt / approach;   // sd <= share room dt / (A w)
+    if (!(bound < limit)) continue;
+    // N a^T = a^T - J^T (J J^T)^-1 J a^T
+    ja6_.noalias() = J * a;
+    x6_ = llt6_.solve(ja6_);
+    k_row_.noalias() = J.transpose() * x6_;
+    k_row_ = a - k_row_;
+    const double na = k_row_.dot(a);   // a N a^T = |N a^T|^2
+    if (na > ROW_HOLDABLE * scale * scale) {
+      k_row_ *= dt / na;   // kappa = N c^T / (c N c^T): c kappa = 1, J kappa = 0
+      double speed = INF;
+      for (int j = 0; j < n; ++j) {
+        const double hj = w[j] * sign - k_row_[j] * (approach / dt);   // h = sign w - (c w sign) kappa
+        h_row_[j] = hj;
+        const double sgn = hj > 0.0 ? 1.0 : (hj < 0.0 ? -1.0 : (std::isnan(hj) ? hj : 0.0));
+        speed = np_min(speed, (qd_share_[j] - sgn * room * k_row_[j]) / (std::fabs(hj) + 1e-300));
+      }
+      if (speed > 0.0) {
+        for (int j = 0; j < n; ++j) h_row_[j] = (h_row_[j] + (room / speed) * k_row_[j]) * sign;
+        const double held = py_min(speed, joint_cap(h_row_, q, direction, deceleration));
+        if (held > bound) bound = held;   // Python's max(bound, held)
+      }
+    }
+    cap = py_min(cap, bound);
+  }
+  return cap;
 }
 
 double AxisSpeedCap::constrained_motion(const Eigen::Map<const RowMat6X>& J, const Eigen::Matrix<double, 6, 1>& gamma,

@@ -12,6 +12,8 @@ constexpr double AXIS_SPEED_SHARE = 0.5;   // of each joint's velocity / braking
 constexpr double ROW_ROOM = 0.002;         // [m] rows with less room shape the joint motion
 constexpr double ROW_DAMPING = 1e-8;       // regularisation of the constrained joint motion
 constexpr double ROW_CONFLICT = 0.1;       // relative residual above which the rows block the axis
+constexpr double ROW_HOLDABLE = 1e-6;      // |N a^T|^2 / |a|^2 below which the null space cannot hold a row
+constexpr double ROW_SHARE = 0.8;          // of a row's binding speed along the joint motion the axis may use
 constexpr double BRAKING_SHARE = 0.8;      // of the deceleration the cap may ask that its stops assume
 
 class AxisSpeedCap {
@@ -29,12 +31,14 @@ class AxisSpeedCap {
  private:
   using RowMat6X = Eigen::Matrix<double, 6, Eigen::Dynamic, Eigen::RowMajor>;
   double joint_cap(const Eigen::VectorXd& w, const double* q, double direction, double deceleration);
+  double row_holds(const Eigen::Map<const RowMat6X>& J, const Eigen::VectorXd& w, const double* q, double direction,
+                   double deceleration, int rows, const double* rows_A, const double* rows_room, double limit);
   double constrained_motion(const Eigen::Map<const RowMat6X>& J, const Eigen::Matrix<double, 6, 1>& gamma,
                             const Eigen::VectorXd& w, int rows, const double* rows_A, const double* rows_room,
                             double sign);
-  Eigen::VectorXd qd_share_, qdd_share_, step_margin_, w_, last_w_, dw_, absw_, cap_, room_, decel_, rhs_, x_, w_held_, c_;
+  Eigen::VectorXd qd_share_, qdd_share_, step_margin_, w_, last_w_, dw_, absw_, cap_, room_, decel_, rhs_, x_, w_held_, c_, k_row_, h_row_;
   Eigen::Matrix<double, 6, 6> JJt_;
-  Eigen::Matrix<double, 6, 1> x6_, residual_;
+  Eigen::Matrix<double, 6, 1> x6_, residual_, ja6_;
   Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt6_;
   Eigen::MatrixXd normal_;
   Eigen::LLT<Eigen::MatrixXd> llt_;

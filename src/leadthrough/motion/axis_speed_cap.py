@@ -14,6 +14,8 @@ AXIS_SPEED_SHARE = 0.5  # of each joint's velocity / braking room the axis motio
 ROW_ROOM = 0.002  # [m] obstacle rows with less room than this shape the axis's joint motion
 ROW_DAMPING = 1e-8  # regularisation of the constrained joint motion (see update)
 ROW_CONFLICT = 0.1  # relative residual above which the rows block the axis motion
+ROW_HOLDABLE = 1e-6  # |N a^T|^2 / |a|^2 below which the null space cannot hold a row
+ROW_SHARE = 0.8  # of a row's binding speed along the joint motion that the axis may use
 BRAKING_SHARE = 0.8  # of the deceleration the cap may ask that its joints' stopping speeds assume
 
 
@@ -47,6 +49,16 @@ class AxisSpeedCap:
     dampers would stop the axis motion itself (room / (c_i w) per row), so that the axis slows
     down along itself before the rows bind.
 
+    The rows with room (>= ``ROW_ROOM``) that w would make bind below that cap are looked at
+    one by one (:meth:`_row_holds`): the axis may go as fast as the null space can hold the row
+    at its damper's speed within the joints' velocity share (the elbow moved aside), and at
+    least ``ROW_SHARE`` of the row's binding speed along w (the axis slows along itself before
+    a row that the null space cannot help binds, with room for its approach per unit speed to
+    jump within a cycle). w itself ignored the redundancy: a cap at the rows' binding speed
+    along w stopped motions the null space handles, and no cap let the null space hold a row
+    at full axis speed until the row tightened within a cycle (campaign seeds 10614 xarm7,
+    10957 ur5, 10217 panda).
+
     Args:
         q_min, q_max [rad]: the position limits the joints must stop before (+-inf: none).
         qd_max [rad/s], qdd_max [rad/s^2]: the joints' velocity and acceleration limits.
@@ -79,6 +91,8 @@ class AxisSpeedCap:
         self._rows = np.zeros((0, n))
         self._eye_eps = ROW_DAMPING * np.eye(n)
         self._w_held = np.zeros(n)
+        self._k_row = np.zeros(n)
+        self._h_row = np.zeros(n)
         self._has_held = False
 
     def reset(self) -> None:
@@ -113,6 +127,7 @@ class AxisSpeedCap:
                     limit = held_cap
                 else:
                     limit = row_cap
+            limit = min(limit, self._row_holds(J, w, q, direction, deceleration, rows_A, rows_room, limit))
         ds = task.sigma - self._last_sigma
         moved = abs(ds) > 1e-7
         if self._has_last_w and moved:
@@ -183,6 +198,53 @@ class AxisSpeedCap:
             np.minimum(cap, room, out=cap)  # (continuous joints: inf room, no effect)
         cap /= absw
         return float(cap.min())
+
+    def _row_holds(self, J, w, q, direction: float, deceleration: float, rows_A, rows_room,
+                   limit: float) -> float:
+        """The cap that the rows with room (>= ``ROW_ROOM``) set, each on its own. Row i,
+        ``c w sd <= room`` (c = A_i / dt), binds along w at ``sd_i = room / (c w)``; faster, the
+        null space must take the rest, ``qd = w sd - (c w sd - room) k`` with ``k = N c^T /
+        (c N c^T)``, ``N = I - J^+ J`` (the smallest change that keeps J qd and holds the row
+        at its damper's speed): ``qd = h sd + room k``, h = w - (c w) k. The row's cap is the
+        fastest sd at which that motion stays within the joints' velocity share
+        (``|h_j sd + room k_j| <= share_j``) and its joint cap, and at least ``ROW_SHARE`` of
+        sd_i (the axis itself slows before the row binds when the null space cannot help:
+        a witness point jumping raised a row's c w by 16 % in one cycle, campaign seed 10957
+        ur5). Only rows whose ``ROW_SHARE sd_i`` is below ``limit`` are looked at."""
+        cap = math.inf
+        sign = -1.0 if direction < 0.0 else 1.0
+        w_norm = math.sqrt(float(w @ w))
+        k = self._k_row
+        h = self._h_row
+        for i in range(rows_A.shape[0]):
+            room = float(rows_room[i])
+            if not room >= ROW_ROOM:
+                continue
+            a = rows_A[i]
+            approach = float(a @ w) * sign
+            scale = math.sqrt(float(a @ a)) + 1e-300
+            if not approach > 1e-9 * scale * w_norm:
+                continue
+            bound = ROW_SHARE * room * self.dt / approach  # sd <= share room dt / (A w)
+            if not bound < limit:
+                continue
+            # N a^T = a^T - J^T (J J^T)^-1 J a^T
+            _, y, info = _dposv(self._JJt, J @ a)
+            np.dot(J.T, y, out=k)
+            np.subtract(a, k, out=k)
+            na = float(k @ a)  # a N a^T = |N a^T|^2
+            if info == 0 and na > ROW_HOLDABLE * scale * scale:
+                k *= self.dt / na  # kappa = N c^T / (c N c^T): c kappa = 1, J kappa = 0
+                np.multiply(k, approach / self.dt, out=h)
+                np.subtract(w * sign, h, out=h)  # h = sign w - (c w sign) kappa
+                absh = np.abs(h) + 1e-300
+                speed = float(np.min((self._qd_share - np.sign(h) * room * k) / absh))
+                if speed > 0.0:
+                    h += (room / speed) * k
+                    h *= sign  # the joint motion per unit sd at that speed
+                    bound = max(bound, min(speed, self._joint_cap(h, q, direction, deceleration)))
+            cap = min(cap, bound)
+        return cap
 
     def _constrained_motion(self, J, gamma, w, rows_A, rows_room, sign: float) -> float:
         """For the near obstacle rows that w (J^+ Gamma) would violate: the axis speed their
