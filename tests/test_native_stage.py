@@ -173,10 +173,13 @@ def test_non_finite_references_have_no_rows_and_brake_alike():
 
 
 @pytest.mark.parametrize("bounds, with_rows, expected", [
-    ((-1e-3, 1e-3), False, MotionStatus.RELAXED), ((-1e-3, 1e-3), True, MotionStatus.BRAKING),
+    ((-1e-3, 1e-3), False, MotionStatus.RELAXED), ((-1e-3, 1e-3), True, MotionStatus.RELAXED),
     ((1.0, -1.0), False, MotionStatus.BRAKING), ((1.0, -1.0), True, MotionStatus.BRAKING)])
 def test_solve_alone_agrees(bounds, with_rows, expected):
-    """MotionStage.solve at given bounds, with or without the rows (the fallbacks), in one call."""
+    """MotionStage.solve at given bounds, with or without the rows (the fallbacks), in one call.
+    (At u ~ 0 the rows hold: the axis speed cap keeps the tool below ROW_SHARE of the table
+    row's binding speed on its way down (AxisSpeedCap._row_holds), so the relaxed QP, rows
+    included, solves; it was BRAKING.)"""
     model = robot("panda")
     loops = trio(model, [table_under_the_tool(model)])
     run(loops, [-30.0] * 200)
