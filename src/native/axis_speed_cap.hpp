@@ -13,7 +13,7 @@ constexpr double ROW_ROOM = 0.002;         // [m] rows with less room shape the 
 constexpr double ROW_DAMPING = 1e-8;       // regularisation of the constrained joint motion
 constexpr double ROW_CONFLICT = 0.1;       // relative residual above which the rows block the axis
 constexpr double ROW_HOLDABLE = 1e-6;      // |N a^T|^2 / |a|^2 below which the null space cannot hold a row
-constexpr double ROW_SHARE = 0.8;          // of a row's binding speed along the joint motion the axis may use
+constexpr double ROW_SHARE = 0.9;          // of a row's binding speed along the joint motion the axis may use
 constexpr double BRAKING_SHARE = 0.8;      // of the deceleration the cap may ask that its stops assume
 
 class AxisSpeedCap {

@@ -15,7 +15,7 @@ ROW_ROOM = 0.002  # [m] obstacle rows with less room than this shape the axis's 
 ROW_DAMPING = 1e-8  # regularisation of the constrained joint motion (see update)
 ROW_CONFLICT = 0.1  # relative residual above which the rows block the axis motion
 ROW_HOLDABLE = 1e-6  # |N a^T|^2 / |a|^2 below which the null space cannot hold a row
-ROW_SHARE = 0.8  # of a row's binding speed along the joint motion that the axis may use
+ROW_SHARE = 0.9  # of a row's binding speed along the joint motion that the axis may use
 BRAKING_SHARE = 0.8  # of the deceleration the cap may ask that its joints' stopping speeds assume
 
 
