@@ -73,14 +73,22 @@ class Controls:
         self.shells.on_update(lambda e: app.show_shells(bool(e.target.value)))
         self.collision = None
         self.handle = None
+        self._handles = 0  # handle nodes made so far
+        self._renew = False  # a drag ended: the next update replaces the handle's node
         self._at = None
         if pushes:
             self.collision = gui.add_button("Simulate collision", color="red", order=order + 4,
                                             hint="A force pulse on the tool above the collision threshold")
             self.collision.on_click(lambda _: app.simulate_collision())
-            self.handle = client.scene.add_transform_controls(
-                "/handle", scale=HANDLE_SCALE, depth_test=False, line_width=3.0, disable_sliders=True)
-            self.handle.on_update(self._on_handle)
+            self._new_handle()
+
+    def _new_handle(self) -> None:
+        """The handle as a new scene node (a new name each time: see :meth:`release_handle`)."""
+        self._handles += 1
+        name = "/handle" if self._handles == 1 else f"/handle_{self._handles}"
+        self.handle = self.client.scene.add_transform_controls(
+            name, scale=HANDLE_SCALE, depth_test=False, line_width=3.0, disable_sliders=True)
+        self.handle.on_update(self._on_handle)
 
     def _on_handle(self, event) -> None:
         phase = event.phase
@@ -98,6 +106,13 @@ class Controls:
             handle.visible = guiding
         if grabbed:
             return
+        if self._renew:
+            self._renew = False
+            handle.remove()
+            self._new_handle()
+            handle = self.handle
+            if not guiding:
+                handle.visible = False
         p = np.array(snap.tcp_position)
         if self._at is not None and np.linalg.norm(p - self._at) < SNAP_DISTANCE:
             return
@@ -111,5 +126,14 @@ class Controls:
                 handle.remove()
 
     def release_handle(self) -> None:
-        """After a drag: snap back to the TCP at the next update."""
+        """After a drag: snap back to the TCP at the next update, as a new scene node.
+
+        The browser's transform controls (drei's PivotControls in viser's client) kept asking
+        for a new frame after a drag whose end pose the server then moved (the snap back to the
+        TCP): the on-demand render loop never went idle, and software WebGL drew the scene at
+        1-2 frames/s, so clicks and screenshots took up to 50 s (tests/test_pendant_app.py with
+        the convex link geometry; measured in docs/pendant.md). A new node is a new component
+        in the page, with no state left from the drag; hiding and showing the old one (which
+        unmounts it) cleared it too, but two visibility messages in one batch are merged."""
         self._at = None
+        self._renew = True
