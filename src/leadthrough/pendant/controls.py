@@ -128,12 +128,13 @@ class Controls:
     def release_handle(self) -> None:
         """After a drag: snap back to the TCP at the next update, as a new scene node.
 
-        The browser's transform controls (drei's PivotControls in viser's client) kept asking
-        for a new frame after a drag whose end pose the server then moved (the snap back to the
-        TCP): the on-demand render loop never went idle, and software WebGL drew the scene at
-        1-2 frames/s, so clicks and screenshots took up to 50 s (tests/test_pendant_app.py with
-        the convex link geometry; measured in docs/pendant.md). A new node is a new component
-        in the page, with no state left from the drag; hiding and showing the old one (which
-        unmounts it) cleared it too, but two visibility messages in one batch are merged."""
+        Measured (tests/test_pendant_app.py with the convex link geometry, Debian chromium,
+        software WebGL): after the drag the old node left the page slow (frames 0.4-0.6 s apart,
+        a screenshot 9-43 s, a hover 47-52 s: the later clicks timed out); with the handle hidden
+        (viser's client unmounts hidden transform controls) frames were 17-25 ms apart and both
+        took < 0.6 s, and they stayed so once it was shown again. Which state of the client's
+        transform controls (drei's PivotControls) keeps its on-demand renderer busy was not
+        found; a new node is a new component with no state left from the drag (hiding and
+        showing the old one within one refresh would be merged into one message)."""
         self._at = None
         self._renew = True
