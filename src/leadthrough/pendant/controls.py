@@ -73,14 +73,22 @@ class Controls:
         self.shells.on_update(lambda e: app.show_shells(bool(e.target.value)))
         self.collision = None
         self.handle = None
+        self._handles = 0  # handle nodes made so far
+        self._renew = False  # a drag ended: the next update replaces the handle's node
         self._at = None
         if pushes:
             self.collision = gui.add_button("Simulate collision", color="red", order=order + 4,
                                             hint="A force pulse on the tool above the collision threshold")
             self.collision.on_click(lambda _: app.simulate_collision())
-            self.handle = client.scene.add_transform_controls(
-                "/handle", scale=HANDLE_SCALE, depth_test=False, line_width=3.0, disable_sliders=True)
-            self.handle.on_update(self._on_handle)
+            self._new_handle()
+
+    def _new_handle(self) -> None:
+        """The handle as a new scene node (a new name each time: see :meth:`release_handle`)."""
+        self._handles += 1
+        name = "/handle" if self._handles == 1 else f"/handle_{self._handles}"
+        self.handle = self.client.scene.add_transform_controls(
+            name, scale=HANDLE_SCALE, depth_test=False, line_width=3.0, disable_sliders=True)
+        self.handle.on_update(self._on_handle)
 
     def _on_handle(self, event) -> None:
         phase = event.phase
@@ -98,6 +106,13 @@ class Controls:
             handle.visible = guiding
         if grabbed:
             return
+        if self._renew:
+            self._renew = False
+            handle.remove()
+            self._new_handle()
+            handle = self.handle
+            if not guiding:
+                handle.visible = False
         p = np.array(snap.tcp_position)
         if self._at is not None and np.linalg.norm(p - self._at) < SNAP_DISTANCE:
             return
@@ -111,5 +126,15 @@ class Controls:
                 handle.remove()
 
     def release_handle(self) -> None:
-        """After a drag: snap back to the TCP at the next update."""
+        """After a drag: snap back to the TCP at the next update, as a new scene node.
+
+        Measured (tests/test_pendant_app.py with the convex link geometry, Debian chromium,
+        software WebGL): after the drag the old node left the page slow (frames 0.4-0.6 s apart,
+        a screenshot 9-43 s, a hover 47-52 s: the later clicks timed out); with the handle hidden
+        (viser's client unmounts hidden transform controls) frames were 17-25 ms apart and both
+        took < 0.6 s, and they stayed so once it was shown again. Which state of the client's
+        transform controls (drei's PivotControls) keeps its on-demand renderer busy was not
+        found; a new node is a new component with no state left from the drag (hiding and
+        showing the old one within one refresh would be merged into one message)."""
         self._at = None
+        self._renew = True
