@@ -29,6 +29,10 @@ MOMENT_SCALE = 0.05  # [m/(N m)] arrow length per newton metre (4 N m: 0.2 m)
 AXIS_LENGTH = 0.15  # [m] the selected axis' arrow
 SHOWN_FORCE = 1.0  # [N] smaller estimates are not drawn (the estimate's noise at rest is ~0.5 N)
 SHOWN_MOMENT = 0.1  # [N m]
+# A drawn arrow is hidden again only below this share of its threshold: an estimate hovering
+# at the threshold (the moment's noise at rest) would otherwise toggle it every few frames,
+# and every toggle is a scene message and a redraw in the browser.
+HIDE_SHARE = 0.7
 ROBOT_COLOR = (237, 140, 46)  # collision meshes (software rendering): one colour
 OBSTACLE_COLOR = (90, 110, 200)
 SHELL_COLOR = (250, 200, 60)
@@ -188,12 +192,17 @@ class PendantScene:
 
     @staticmethod
     def _vector(handle, start, value, scale, shown) -> None:
+        """Draw ``value`` (scaled to metres by ``scale``) from ``start`` when its size reaches
+        ``shown``; a drawn one stays until it falls below HIDE_SHARE of that (hysteresis)."""
         size = float(np.linalg.norm(value))
-        if not math.isfinite(size) or size < shown:
-            handle.visible = False
+        visible = bool(handle.visible)
+        if not math.isfinite(size) or size < (HIDE_SHARE * shown if visible else shown):
+            if visible:
+                handle.visible = False
             return
         handle.points = arrow(start, scale * np.asarray(value))
-        handle.visible = True
+        if not visible:
+            handle.visible = True
 
     # -- on request -----------------------------------------------------------------------------
     def show_shells(self, visible: bool) -> None:
