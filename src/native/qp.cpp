@@ -1,5 +1,9 @@
 #include "qp.hpp"
 
+extern "C" {
+#include "utils.h"  // DAQP 0.11: daqp_update_ldp (the workspace update of its API)
+}
+
 #include <chrono>
 #include <cmath>
 #include <cstdint>
@@ -106,7 +110,8 @@ QPStatus daqp_status(int exitflag) {
 }
 
 // bytes of the workspace daqp_quadprog sets up for n variables and m constraints (n of them
-// simple bounds): allocate_daqp_workspace + allocate_daqp_ldp, each block aligned, doubled
+// simple bounds): allocate_daqp_workspace + allocate_daqp_ldp, each block aligned, doubled (the
+// kept workspace, and room for whatever an attempt might allocate on top of it)
 std::size_t arena_bytes(int n, int m) {
   const std::size_t d = sizeof(double), i = sizeof(int), N = n + 1;
   std::size_t bytes = 5 * N * d + N * i + N * (N + 1) / 2 * d + 2 * (std::size_t)n * d + (std::size_t)n * i
@@ -118,7 +123,7 @@ std::size_t arena_bytes(int n, int m) {
 
 DaqpBackend::DaqpBackend(int n, int max_rows)
     : n(n), max_rows(max_rows), arena_(arena_bytes(n, n + max_rows) / sizeof(double) + 1), sense_(n + max_rows, 0),
-      lam_(n + max_rows, 0.0) {
+      lam_(n + max_rows, 0.0), H_formed_((std::size_t)n * n, 0.0) {
   daqp_default_settings(&settings);
   // backends.py DaqpBackend._SETTINGS (the ones that differ from DAQP's defaults)
   settings.primal_tol = 1e-10;
@@ -131,6 +136,20 @@ DaqpBackend::DaqpBackend(int n, int max_rows)
   settings.eta_prox = 1e-12;
   settings.eq_reduction = DAQP_EQ_REDUCTION_OFF;
   settings.time_limit = 0.0;
+  // the workspace setup_daqp_main allocates for (n, n + max_rows), in the arena, once:
+  // allocate_daqp_workspace (iterates, working set, LDL factors) and allocate_daqp_ldp
+  // (R^-1, v, M, scaling, d, sense), as setup_daqp_main / setup_daqp_ldp call them
+  Arena arena{reinterpret_cast<unsigned char*>(arena_.data()), arena_.size() * sizeof(double), 0};
+  current_arena = &arena;
+  work_.settings = &settings;
+  allocate_daqp_workspace(&work_, n, 0);
+  allocate_daqp_ldp(&work_, n, n + max_rows, n, 1, 1);
+  current_arena = nullptr;
+  arena_kept_ = arena.used;
+}
+
+DaqpBackend::~DaqpBackend() {
+  // everything DAQP allocated lies in arena_ (its free of them is a no-op): nothing to free
 }
 
 void DaqpBackend::solve(const QP& qp, const QPSolution* warm, QPSolution& out) {
@@ -158,13 +177,29 @@ void DaqpBackend::attempt(const QPView& qp, const double* warm_dual, QPSolution&
                          qp.m ? const_cast<double*>(qp.A) : nullptr, const_cast<double*>(qp.bu),
                          const_cast<double*>(qp.bl), sense_.data(), nullptr, 0, 0};
   DAQPResult res = {out.x.data(), lam_.data(), 0, 0, 0, 0, 0, 0, 0};
-  Arena arena{reinterpret_cast<unsigned char*>(arena_.data()), arena_.size() * sizeof(double), 0};
+  // R^-1 is kept if H is the H it was formed from and DAQP did not regularise it (a proximal
+  // solve scales R^-1 in place); the rest of the LDP (v, M, d, the working set) is re-formed
+  const std::size_t nn = (std::size_t)n * n;
+  const bool keep_R = R_valid_ && work_.n_prox == 0 && std::equal(qp.H, qp.H + nn, H_formed_.begin());
+  // what setup_daqp_main forms (the sense, R^-1, v, M, d; the unconstrained optimum first);
+  // not DAQP_UPDATE_eliminate: eq_reduction is OFF (the constructor), which the kept workspace
+  // needs (an elimination would allocate blocks of its own and keep them across attempts)
+  int mask = DAQP_UPDATE_M | DAQP_UPDATE_v | DAQP_UPDATE_d | DAQP_UPDATE_sense | DAQP_UPDATE_unconstrained;
+  if (!keep_R) mask |= DAQP_UPDATE_Rinv;
+  // anything DAQP allocates during the attempt goes on top of the kept workspace (freed with it)
+  Arena arena{reinterpret_cast<unsigned char*>(arena_.data()), arena_.size() * sizeof(double), arena_kept_};
   current_arena = &arena;
   const auto t0 = std::chrono::steady_clock::now();
   if (warm_dual != nullptr) daqp_dual_init_active(&problem, const_cast<double*>(warm_dual));
-  daqp_quadprog(&res, &problem, &settings);
+  // the iterate a fresh workspace starts from (allocate_daqp_workspace: calloc)
+  std::fill(work_.u, work_.u + n, 0.0);
+  const int setup_flag = daqp_update_ldp(mask, &work_, &problem);
+  res.exitflag = setup_flag;
+  if (setup_flag >= 0) daqp_solve(&res, &work_);
   const auto t1 = std::chrono::steady_clock::now();
   current_arena = nullptr;
+  if (setup_flag >= 0 && !keep_R) std::copy(qp.H, qp.H + nn, H_formed_.begin());
+  R_valid_ = setup_flag >= 0;  // a failed update is redone in full
   out.solve_time = std::chrono::duration<double>(t1 - t0).count();
   out.m = qp.m;
   out.raw_status = res.exitflag;

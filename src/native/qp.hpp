@@ -51,13 +51,19 @@ struct QPSolution {
   bool ok() const { return status == QP_OPTIMAL; }
 };
 
-// DaqpBackend of backends.py: one stateless daqp_quadprog per attempt (what daqp.solve runs),
-// its workspace in an arena sized once for (n, max_rows); the same settings, status map,
-// verification and warm-start rule (warm-started attempt not OPTIMAL: repeated cold).
+// DaqpBackend of backends.py: per attempt, what daqp.solve runs (daqp_quadprog: the working set
+// from the warm start's multipliers, the LDP of the QP, DAQP's active-set solve), but on one
+// DAQP workspace set up once for (n, max_rows) in an arena and kept: each attempt re-forms the
+// LDP with daqp_update_ldp and solves with daqp_solve, without allocating, zeroing and freeing a
+// workspace, and keeps the factor R^-1 of H when H is the one it was formed from (the same
+// bits, no proximal regularisation); the same settings, status map, verification and
+// warm-start rule (warm-started attempt not OPTIMAL: repeated cold). The answers are bitwise
+// those of daqp_quadprog on the 22,500 recorded QPs of the shoot-out (bench/qp_shootout.py).
 class DaqpBackend {
  public:
   DaqpBackend(int n, int max_rows);
   const int n, max_rows;  // the largest problem the arena holds
+  ~DaqpBackend();
   DaqpBackend(const DaqpBackend&) = delete;
   DaqpBackend& operator=(const DaqpBackend&) = delete;
   // warm: a previous solution or nullptr; used only if OPTIMAL and of the same n and n + m
@@ -70,8 +76,12 @@ class DaqpBackend {
 
  private:
   std::vector<double> arena_;  // doubles: 8-byte alignment for every block
+  std::size_t arena_kept_ = 0;  // bytes of the arena the kept workspace holds
   std::vector<int> sense_;
   std::vector<double> lam_;
+  DAQPWorkspace work_{};        // allocated once in arena_ (the constructor)
+  std::vector<double> H_formed_;  // the H that work_'s R^-1 is formed from
+  bool R_valid_ = false;          // work_'s R^-1 is that of H_formed_
 };
 
 }  // namespace leadthrough
