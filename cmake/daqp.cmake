@@ -2,8 +2,11 @@
 # uses (same version, so both back ends run the same solver): downloaded at configure time,
 # checked against its SHA-256, unpacked into the build directory. Nothing is vendored.
 # Offline: -DDAQP_SDIST=/path/to/daqp-<version>.tar.gz (the same file, the hash is checked).
-# The C files are compiled with the flags of the sdist's own setup.py (-O3 -DPROFILING and the
-# three fast-math flags below), so the arithmetic is the Python package's.
+# The C files are compiled with the flags of the sdist's own setup.py (-O3 and the three
+# fast-math flags below), so the arithmetic is the Python package's; but without its
+# -DPROFILING, which only adds DAQP's own timers (clock_gettime around the setup and the solve,
+# and the time_limit check, which the core leaves off: time_limit = 0): the core times the call
+# itself (src/native/qp.cpp), and the two clock reads per solve were ~4 % of a solve's ~2 us.
 set(DAQP_VERSION 0.11.0)
 set(DAQP_SHA256 2f27baf18d2acca14186498e651b34e0bed455627e777d3fd8ba655e7e40f920)
 set(DAQP_URL "https://files.pythonhosted.org/packages/c2/5d/6ae925a74c02e68a1356a49261dc42af98fa1cda75c16428e49cb7b1f0f9/daqp-${DAQP_VERSION}.tar.gz")
@@ -37,6 +40,6 @@ foreach(_f api auxiliary avi bnb daqp daqp_prox eq_elim factorization hierarchic
   list(APPEND DAQP_C_SOURCES "${_daqp_root}/csrc/src/${_f}.c")
 endforeach()
 # daqp_arena.h routes DAQP's malloc/calloc/free to the solver's preallocated arena (see
-# src/native/daqp_arena.hpp): the per-call workspace of daqp_quadprog then costs no heap allocation.
+# src/native/qp.cpp): the DAQP workspace a DaqpBackend sets up once then costs no heap allocation.
 set_source_files_properties(${DAQP_C_SOURCES} PROPERTIES
-  COMPILE_OPTIONS "-O3;-DPROFILING;-fassociative-math;-fno-signed-zeros;-fno-trapping-math;-w;-include;${CMAKE_CURRENT_SOURCE_DIR}/src/native/daqp_arena.h")
+  COMPILE_OPTIONS "-O3;-fassociative-math;-fno-signed-zeros;-fno-trapping-math;-w;-include;${CMAKE_CURRENT_SOURCE_DIR}/src/native/daqp_arena.h")

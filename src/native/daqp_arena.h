@@ -1,7 +1,8 @@
 /* Force-included into DAQP's C files (cmake/daqp.cmake): their malloc, calloc and free go to
- * the arena of the solve in progress (daqp_solver.cpp), so the workspace daqp_quadprog sets up
- * and frees on every call lives in memory the solver allocated once. Outside a solve, or should
- * an arena run out, they fall back to the C library (the allocation counter then sees it). */
+ * the arena of the DaqpBackend in progress (qp.cpp), so the DAQP workspace the backend sets up
+ * once (its constructor), and anything an attempt might allocate on top of it, lives in memory
+ * the backend allocated once. Outside a backend's setup or attempt, or should an arena run out,
+ * they fall back to the C library (the allocation counter then sees it). */
 #ifndef LEADTHROUGH_DAQP_ARENA_H
 #define LEADTHROUGH_DAQP_ARENA_H
 #include <stddef.h>
