@@ -85,6 +85,37 @@ def test_random_qps_agree_cold_and_warm(seed, n, m, kind):
     assert_same_solution(nat.solve(qp, b), py.solve(qp, a))
 
 
+
+def test_the_kept_workspace_follows_every_change_of_h():
+    """One native backend (its DAQP workspace kept, R^-1 kept while H is bitwise the same)
+    along a stream whose H stays, moves by one ulp, turns semidefinite (DAQP regularises it),
+    comes back, and whose data turn nan: every answer is that of a fresh daqp.solve."""
+    py, nat = make_backend("daqp"), NativeDaqpBackend()
+    n, m = 6, 9
+    base = random_qp(11, n, m, "pd")
+    H0 = base.H.copy()
+    semidefinite = random_qp(12, n, m, "semidefinite").H
+    one_ulp = H0.copy()
+    one_ulp[2, 3] = one_ulp[3, 2] = np.nextafter(H0[2, 3], np.inf)
+    other = random_qp(13, n, m, "pd").H
+    rng = np.random.default_rng(5)
+    a = b = None
+    for step, H in enumerate([H0, H0, one_ulp, H0, semidefinite, semidefinite, H0, other, H0, "nan", H0, H0]):
+        qp = random_qp(11, n, m, "pd")
+        qp.g += rng.normal(size=n) * 0.2 * step
+        if isinstance(H, str):
+            qp.g[0] = np.nan
+        else:
+            qp.H[:] = H
+        warm_a, warm_b = (a, b) if a is not None and a.ok and b.ok else (None, None)
+        a, b = py.solve(qp, warm_a), nat.solve(qp, warm_b)
+        assert_same_solution(b, a)
+        cold_a, cold_b = py.solve(qp), NativeDaqpBackend().solve(qp)  # a fresh workspace
+        assert_same_solution(cold_b, cold_a)
+        if a.ok:  # the same problem again: R^-1 kept, against a fresh workspace (~1e-16 apart)
+            assert_same_solution(nat.solve(qp, b), NativeDaqpBackend().solve(qp, b))
+    assert a.ok
+
 def test_nan_data_and_crossed_bounds_give_the_same_status():
     py, nat = make_backend("daqp"), NativeDaqpBackend()
     qp = random_qp(3, 4, 5, "pd")

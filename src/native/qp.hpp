@@ -58,7 +58,9 @@ struct QPSolution {
 // workspace, and keeps the factor R^-1 of H when H is the one it was formed from (the same
 // bits, no proximal regularisation); the same settings, status map, verification and
 // warm-start rule (warm-started attempt not OPTIMAL: repeated cold). The answers are bitwise
-// those of daqp_quadprog on the 22,500 recorded QPs of the shoot-out (bench/qp_shootout.py).
+// those of daqp_quadprog on the 22,500 recorded QPs of the shoot-out (bench/qp_shootout.py);
+// in general an LDP formed on a kept R^-1 can round differently from one formed on a fresh
+// factorisation (seen: 5e-16 in x), well within the 1e-9 the back ends are held to.
 class DaqpBackend {
  public:
   DaqpBackend(int n, int max_rows);
