@@ -10,6 +10,8 @@ extern "C" {
 #include <cstring>
 #include <algorithm>
 #include <limits>
+#include <stdexcept>
+#include <string>
 
 #define LEADTHROUGH_DAQP_ARENA_IMPL
 #include "daqp_arena.h"
@@ -168,6 +170,10 @@ void DaqpBackend::solve(const QP& qp, const QPSolution* warm, QPSolution& out) {
 }
 
 void DaqpBackend::attempt(const QPView& qp, const double* warm_dual, QPSolution& out) {
+  if (qp.n < 1 || qp.n > this->n || qp.m < 0 || qp.m > max_rows)  // the kept workspace's size
+    throw std::length_error("DaqpBackend.attempt: the QP has n = " + std::to_string(qp.n) + ", m = " +
+                            std::to_string(qp.m) + "; allowed: 1 <= n <= " + std::to_string(this->n) +
+                            ", 0 <= m <= " + std::to_string(max_rows));
   const int n = qp.n, m = qp.n + qp.m;
   // daqp.solve: sense all zeros (a copy, marked by the warm start's multipliers)
   std::fill(sense_.begin(), sense_.begin() + m, 0);
@@ -180,7 +186,7 @@ void DaqpBackend::attempt(const QPView& qp, const double* warm_dual, QPSolution&
   // R^-1 is kept if H is the H it was formed from and DAQP did not regularise it (a proximal
   // solve scales R^-1 in place); the rest of the LDP (v, M, d, the working set) is re-formed
   const std::size_t nn = (std::size_t)n * n;
-  const bool keep_R = R_valid_ && work_.n_prox == 0 && std::equal(qp.H, qp.H + nn, H_formed_.begin());
+  const bool keep_R = R_valid_ && n == n_formed_ && work_.n_prox == 0 && std::equal(qp.H, qp.H + nn, H_formed_.begin());
   // what setup_daqp_main forms (the sense, R^-1, v, M, d; the unconstrained optimum first);
   // not DAQP_UPDATE_eliminate: eq_reduction is OFF (the constructor), which the kept workspace
   // needs (an elimination would allocate blocks of its own and keep them across attempts)
@@ -198,7 +204,10 @@ void DaqpBackend::attempt(const QPView& qp, const double* warm_dual, QPSolution&
   if (setup_flag >= 0) daqp_solve(&res, &work_);
   const auto t1 = std::chrono::steady_clock::now();
   current_arena = nullptr;
-  if (setup_flag >= 0 && !keep_R) std::copy(qp.H, qp.H + nn, H_formed_.begin());
+  if (setup_flag >= 0 && !keep_R) {
+    std::copy(qp.H, qp.H + nn, H_formed_.begin());
+    n_formed_ = n;
+  }
   R_valid_ = setup_flag >= 0;  // a failed update is redone in full
   out.solve_time = std::chrono::duration<double>(t1 - t0).count();
   out.m = qp.m;

@@ -83,6 +83,7 @@ class DaqpBackend {
   std::vector<double> lam_;
   DAQPWorkspace work_{};        // allocated once in arena_ (the constructor)
   std::vector<double> H_formed_;  // the H that work_'s R^-1 is formed from
+  int n_formed_ = -1;             // the n of H_formed_
   bool R_valid_ = false;          // work_'s R^-1 is that of H_formed_
 };
 
