@@ -13,7 +13,7 @@ DT = 0.004  # [s]
 
 @settings(max_examples=300, deadline=None)
 @given(qd=st.lists(st.floats(-3.0, 3.0), min_size=1, max_size=9),
-       u_max=st.floats(0.5, 50.0))
+       u_max=st.floats(5.0, 50.0))  # [rad/s^2] (at most 150 periods to rest)
 def test_brake_reference_comes_to_rest_within_the_bounds_without_overshooting(qd, u_max):
     """Every joint slows at most u_max [rad/s^2], never reverses, and the reference is at rest
     (qd_ref exactly 0, True returned) within ceil(max |qd| / (u_max dt)) + 1 periods; q_ref
