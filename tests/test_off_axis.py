@@ -178,10 +178,13 @@ BRAKE_SEEDS = {10463: "z1", 10839: "z1"}
 
 @pytest.mark.parametrize("seed", sorted(BRAKE_SEEDS), ids=lambda s: f"{s}-{BRAKE_SEEDS[s]}")
 def test_the_axis_brakes_before_a_joint_bound_must(seed):
-    metrics = campaign_metrics(seed, BRAKE_SEEDS)
+    assert_on_axis_and_safe(campaign_metrics(seed, BRAKE_SEEDS), qp_failures=0)
+
+
+def assert_on_axis_and_safe(metrics: dict, qp_failures: int) -> None:
     assert metrics["status"] == "ok"
     assert metrics["off_axis_cycles"] == 0
-    assert metrics["qp_failures"] == 0
+    assert metrics["qp_failures"] <= qp_failures
     assert metrics["collisions"] == 0 and metrics["joint_limit_violations"] == 0
 
 
@@ -196,11 +199,7 @@ ROW_SEEDS = {10614: "xarm7", 10957: "ur5"}
 
 @pytest.mark.parametrize("seed", sorted(ROW_SEEDS), ids=lambda s: f"{s}-{ROW_SEEDS[s]}")
 def test_the_axis_slows_before_a_row_with_room_binds(seed):
-    metrics = campaign_metrics(seed, ROW_SEEDS)
-    assert metrics["status"] == "ok"
-    assert metrics["off_axis_cycles"] == 0
-    assert metrics["qp_failures"] <= 1
-    assert metrics["collisions"] == 0 and metrics["joint_limit_violations"] == 0
+    assert_on_axis_and_safe(campaign_metrics(seed, ROW_SEEDS), qp_failures=1)
 
 
 def _row_cap(cls, c, room):
