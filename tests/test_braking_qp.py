@@ -31,6 +31,8 @@ def test_brake_reference_comes_to_rest_within_the_bounds_without_overshooting(qd
         assert np.all(np.abs(u) <= u_max)
         assert np.all(qd_ref * sign >= -1e-15)  # no joint reverses
         np.testing.assert_allclose(q_ref, q_before + DT * qd_before + 0.5 * DT * DT * u, rtol=1e-14, atol=1e-15)
+        if not done:
+            np.testing.assert_allclose(qd_ref, qd_before + DT * u, rtol=1e-14, atol=1e-15)
         if done:
             assert np.all(qd_ref == 0.0)
             break

@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <cstring>
 #include <stdexcept>
+#include <type_traits>
 
 namespace leadthrough {
 namespace {
@@ -42,25 +43,32 @@ void on_mujoco_message(const mjLogMessage* msg) {
 
 // body() with MuJoCo's errors turned into MujocoError. Between setjmp and a jump back there is
 // no object with a destructor (body's frames are the period's plain loops and MuJoCo's C).
+// A period run from inside another one's MuJoCo callback (through Python) saves the outer
+// one's jump point and gives it back on every exit.
 template <class Body>
 auto guarded(const Functions& f, Body&& body) -> decltype(body()) {
+  static_assert(std::is_trivially_destructible_v<decltype(body())>);
+  std::jmp_buf outer;
+  std::memcpy(outer, error_jump, sizeof(std::jmp_buf));
   const mjfLogHandler previous = f.set_tls_log_handler(&on_mujoco_message);
   const mjfLogHandler forward_before = forward_handler;
   forward_handler = previous != nullptr ? previous : f.global_log_handler();
+  const auto restore = [&] {
+    forward_handler = forward_before;
+    f.set_tls_log_handler(previous);
+    std::memcpy(error_jump, outer, sizeof(std::jmp_buf));
+  };
   if (setjmp(error_jump) == 0) {
     try {
       auto result = body();
-      forward_handler = forward_before;
-      f.set_tls_log_handler(previous);
+      restore();
       return result;
     } catch (...) {
-      forward_handler = forward_before;
-      f.set_tls_log_handler(previous);
+      restore();
       throw;
     }
   }
-  forward_handler = forward_before;
-  f.set_tls_log_handler(previous);
+  restore();
   throw MujocoError(error_message);
 }
 }  // namespace

@@ -151,18 +151,21 @@ class SimRobot(RobotInterface):
         return first
 
     def read(self) -> Measurement | None:
+        try:
+            return self._read()
+        except Exception as exc:  # noqa: BLE001 (a robot-side failure never raises out of read)
+            self._failed(self.plant.time, exc)
+            return None
+
+    def _read(self) -> Measurement | None:
         plant, hand, truth, meas = self.plant, self.hand, self.truth, self.measurement
         t = plant.time
         native = self._native_period
-        try:
-            if native is not None and native.reads_truth():  # the TCP's pose and twist in one call
-                native.tcp_state()
-            else:
-                plant.tcp_pose_into(truth.tcp_position, truth.tcp_rotation)
-                plant.tcp_twist_into(truth.tcp_twist)
-        except Exception as exc:  # noqa: BLE001 (a robot-side failure never raises out of read)
-            self._failed(t, exc)
-            return None
+        if native is not None and native.reads_truth():  # the TCP's pose and twist in one call
+            native.tcp_state()
+        else:
+            plant.tcp_pose_into(truth.tcp_position, truth.tcp_rotation)
+            plant.tcp_twist_into(truth.tcp_twist)
         self._tcp[:] = truth.tcp_position
         wrench = hand.at(t, self._tcp)
         self._hand_time = t  # (the period's first step, at this time, needs no new evaluation)
@@ -220,7 +223,8 @@ class SimRobot(RobotInterface):
         servo matrix): the simulated robot has failed, like a drive that faults. ``fault`` and
         an event say why; the loop ends the session with a protective stop."""
         reason = f"MuJoCo: {exc}" if isinstance(exc, mujoco.FatalError) else f"{type(exc).__name__}: {exc}"
-        self.fault = f"the simulation failed at t = {t_start:.4g} s: {reason}"
+        if self.fault is None:  # (the first failure is the one to report)
+            self.fault = f"the simulation failed at t = {t_start:.4g} s: {reason}"
         self._events.append(Event.of(t_start, EventKind.SIMULATION_UNSTABLE, reason=reason, t_end=t_start))
 
     def _steps(self, hand) -> int:
