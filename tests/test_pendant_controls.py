@@ -54,9 +54,11 @@ class FakeClient:
     def _gui(self, label, **_):
         return FakeHandle(self.log, f"gui:{label}")
 
-    def _transform_controls(self, name, **_):
+    def _transform_controls(self, name, position=(0.0, 0.0, 0.0), visible=True, **_):
         assert all(n.name != name or n.removed for n in self.nodes), f"{name} is still in the scene"
         node = FakeHandle(self.log, name)
+        object.__setattr__(node, "position", np.asarray(position, dtype=float))
+        object.__setattr__(node, "visible", visible)
         self.nodes.append(node)
         self.log.append((name, "add"))
         return node
@@ -102,8 +104,8 @@ def test_a_released_drag_replaces_the_handle_node_once_at_the_tcp(controls):
     second = c.handle
     assert first.removed and not second.removed and second.name != first.name
     assert np.allclose(second.position, tcp) and second.visible
-    assert [m for m in handle_messages(client, start) if m[1] in ("add", "remove")] == [
-        (first.name, "remove"), (second.name, "add")]
+    # made at the TCP, shown: no message moves it or shows it after it was added
+    assert handle_messages(client, start) == [(first.name, "remove"), (second.name, "add")]
     start = len(client.log)
     for _ in range(25):  # once: the following updates at rest send nothing
         c.update(snap(tcp), grabbed=False)
@@ -114,5 +116,7 @@ def test_a_handle_renewed_during_a_replay_stays_hidden(controls):
     client, c = controls
     c.update(snap([0.3, 0.0, 0.5]), grabbed=False)
     c.release_handle()
+    start = len(client.log)
     c.update(snap([0.3, 0.0, 0.5], mode=MODE_REPLAY), grabbed=False)
     assert c.handle.visible is False and len(client.nodes) == 2
+    assert [m for m in handle_messages(client, start) if m[0] == c.handle.name] == [(c.handle.name, "add")]

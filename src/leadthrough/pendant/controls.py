@@ -82,12 +82,14 @@ class Controls:
             self.collision.on_click(lambda _: app.simulate_collision())
             self._new_handle()
 
-    def _new_handle(self) -> None:
-        """The handle as a new scene node (a new name each time: see :meth:`release_handle`)."""
+    def _new_handle(self, position=(0.0, 0.0, 0.0), visible: bool = True) -> None:
+        """The handle as a new scene node (a new name each time: see :meth:`release_handle`),
+        made where it is to be shown [m] so that the page never draws it elsewhere first."""
         self._handles += 1
         name = "/handle" if self._handles == 1 else f"/handle_{self._handles}"
         self.handle = self.client.scene.add_transform_controls(
-            name, scale=HANDLE_SCALE, depth_test=False, line_width=3.0, disable_sliders=True)
+            name, scale=HANDLE_SCALE, depth_test=False, line_width=3.0, disable_sliders=True,
+            position=tuple(position), visible=visible)
         self.handle.on_update(self._on_handle)
 
     def _on_handle(self, event) -> None:
@@ -106,14 +108,13 @@ class Controls:
             handle.visible = guiding
         if grabbed:
             return
+        p = np.array(snap.tcp_position)
         if self._renew:
             self._renew = False
             handle.remove()
-            self._new_handle()
-            handle = self.handle
-            if not guiding:
-                handle.visible = False
-        p = np.array(snap.tcp_position)
+            self._new_handle(p, visible=guiding)
+            self._at = p
+            return
         if self._at is not None and np.linalg.norm(p - self._at) < SNAP_DISTANCE:
             return
         handle.position = p
