@@ -30,7 +30,7 @@ from leadthrough.motion.native_qp import NativeBrakingQP, NativeMotionQP, Native
 from leadthrough.motion.redundancy_qp import RedundancyQP
 from leadthrough.motion.obstacles import BoxObstacle
 from leadthrough.qp import QP, QPStatus, make_backend
-from leadthrough.qp.native import NativeDaqpBackend, NativeQP
+from leadthrough.qp.native import NativeDaqpBackend, NativeQP, solution
 from test_motion_stage import DT, KinematicLoop
 
 X_TOL = 1e-9
@@ -115,6 +115,40 @@ def test_the_kept_workspace_follows_every_change_of_h():
         if a.ok:  # the same problem again: R^-1 kept, against a fresh workspace (~1e-16 apart)
             assert_same_solution(nat.solve(qp, b), NativeDaqpBackend().solve(qp, b))
     assert a.ok
+
+def test_the_kept_workspace_follows_a_changing_row_count():
+    """One C++ DaqpBackend sized for 12 rows, as the stage keeps it, along a stream whose row
+    count changes (9, 3, none, 12 ...), whose H stays or changes and which turns infeasible and
+    back: every attempt equals one on a fresh workspace sized for exactly that QP, warm-started
+    alike, and the cold ones equal daqp.solve."""
+    n, max_rows = 6, 12
+    ref, py = NativeDaqpBackend(), make_backend("daqp")
+    kept, out = native.DaqpBackend(n, max_rows), native.QPSolution(n, max_rows)
+    kept.verify, kept.feasibility_tol = ref._verify, ref._feasibility_tol
+    H0, H1 = random_qp(21, n, 1, "pd").H, random_qp(22, n, 1, "pd").H
+    stream = [(9, H0, "pd"), (9, H0, "pd"), (3, H0, "pd"), (0, H0, "pd"), (12, H0, "pd"), (12, H1, "pd"),
+              (5, H1, "infeasible"), (5, H1, "pd"), (9, H0, "pd"), (0, H1, "pd"), (9, H1, "pd"), (9, H1, "pd")]
+    previous = None
+    for step, (m, H, kind) in enumerate(stream):
+        qp = random_qp(100 + step, n, m, kind)
+        qp.H[:] = H
+        warm = previous.dual if previous is not None and previous.ok and len(previous.dual) == n + m else None
+        kept.attempt(qp._H, qp._g, qp._A, qp._bu, qp._bl, warm, out)
+        fresh, fresh_out = native.DaqpBackend(n, m), native.QPSolution(n, m)
+        fresh.verify, fresh.feasibility_tol = ref._verify, ref._feasibility_tol
+        fresh.attempt(qp._H, qp._g, qp._A, qp._bu, qp._bl, warm, fresh_out)
+        a, b = solution(out), solution(fresh_out)
+        assert len(a.dual) == n + m and a.status is b.status, (step, a.status, b.status)
+        assert a.iterations == b.iterations, step
+        assert_same_solution(a, b)
+        if warm is None:
+            assert_same_solution(a, py.solve(qp))
+        assert (kind == "infeasible") is (not a.ok), (step, a.status)
+        previous = a
+    with pytest.raises(ValueError, match="the QP is larger than the backend's arena"):
+        qp = random_qp(7, n, max_rows + 1, "pd")
+        kept.attempt(qp._H, qp._g, qp._A, qp._bu, qp._bl, None, native.QPSolution(n, max_rows + 1))
+
 
 def test_nan_data_and_crossed_bounds_give_the_same_status():
     py, nat = make_backend("daqp"), NativeDaqpBackend()
