@@ -103,7 +103,11 @@ run_case("too-many-obstacles", r"obstacles = '\[101 tables\]': at most 100 \[\[o
          obstacles=[{"point": [1.0, 1.0, 1.0]}] * 101)
 run_case("too-many-vertices", r"obstacles\[0\].vertices = '\[2000 points\]': at most 1000 points",
          obstacles=[{"vertices": [[1.0, 1.0, 1.0 + 1e-4 * i] for i in range(2000)]}])
-run_case("robot-not-table", r"robot = 'panda': must be a table", robot="panda")
+run_case("robot-not-table", r"robot = 'panda': must be a table \(\[robot\] with keys among 'model', 'urdf', 'tcp', "
+         r"'locked_joints', 'q0', 'driver', 'host', 'port', 'torque_signals' or 'torque_scale'\), not a string",
+         robot="panda")
+run_case("controller-not-table", r"controller = 3: must be a table \(\[controller\] with keys among .*'backend'.*\), not a number",
+         controller=3)
 run_case("operator-table", r"operator = .*must be an array of tables", operator={"from": 0.1})
 run_case("not-toml", r"scenario file '.*s.toml' is not valid TOML", text="name = \n")
 run_case("not-utf8", r"scenario file '.*s.toml' is not UTF-8 text: invalid start byte at byte 8", text=b"name = \"\xff\xfe\"\n")

@@ -39,14 +39,21 @@ class Table:
 
     def __init__(self, data: Any, path: str, allowed: Iterable[str]):
         self.path = path
-        if not isinstance(data, dict):
-            raise ConfigError(path, data, f"must be a table, not {_type_name(data)}")
-        self.data = data
         self.allowed = tuple(allowed)
+        if not isinstance(data, dict):
+            raise ConfigError(path, data, f"must be a table{self._shape()}, not {_type_name(data)}")
+        self.data = data
         for key in data:
             if key not in self.allowed:
                 raise ConfigError(self.key(key), data[key],
                                   f"unknown key; allowed keys are {choices_text(self.allowed)}")
+
+    def _shape(self) -> str:
+        """How the table is written, for an error: its TOML section and keys."""
+        if not self.path or not self.allowed:
+            return ""
+        section = f"[{self.path}] " if "[" not in self.path else ""
+        return f" ({section}with keys among {choices_text(self.allowed)})"
 
     def key(self, name: str) -> str:
         return f"{self.path}.{name}" if self.path else name
