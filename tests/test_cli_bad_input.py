@@ -141,6 +141,8 @@ run_case("robot-urdf-directory", r"URDF file '.*' is a directory", robot={"urdf"
          files={"d.urdf/x": ""})
 run_case("robot-urdf-not-xml", r"URDF file '.*a.urdf' is not valid XML", robot={"urdf": "a.urdf", "tcp": "tool"},
          files={"a.urdf": "<robot name='x'><link></robot>"})
+run_case("robot-urdf-no-joint", r"URDF a.urdf has no movable joint: an arm needs revolute, continuous or prismatic joints",
+         robot={"urdf": "a.urdf", "tcp": "tool"}, files={"a.urdf": "<robot name='x'><link name='tool'/></robot>"})
 run_case("robot-urdf-html", r"URDF file '.*a.urdf' is not a URDF: its root element is <html>",
          robot={"urdf": "a.urdf", "tcp": "tool"}, files={"a.urdf": "<html><body/></html>"})
 

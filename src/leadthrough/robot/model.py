@@ -116,6 +116,10 @@ class RobotModel:
             model, geom = pin.buildReducedModel(full, geom, lock_ids, pin.neutral(full))
         else:
             model = full
+        if model.nv == 0:
+            locked = f" once {choices_text(spec.locked_joints)} are locked" if spec.locked_joints else ""
+            raise RobotModelError(f"URDF {self.urdf_path.name} has no movable joint{locked}: an arm needs "
+                                  "revolute, continuous or prismatic joints")
         self._check_joint_types(model)
         self._check_link_inertias(root)
         self._check_moving_bodies(model)
