@@ -22,8 +22,8 @@ import numpy as np
 import pytest
 
 from leadthrough.apps.campaign import CampaignStopped, failed, random_scenario, run_campaign, run_one, totals_of
-from leadthrough.apps.campaign.draw import (CLEARANCE, MIN_GAP, capsule_box_distances, default_robots, model_for,
-                                            robot_for)
+from leadthrough.apps.campaign.draw import (CLEARANCE, MIN_GAP, base_box_distance, capsule_box_distances,
+                                            default_robots, model_for, robot_for)
 from leadthrough.cli import main
 
 RAY_REQUIRED = os.environ.get("LEADTHROUGH_RAY_TESTS") == "required"  # make test: Ray must be there
@@ -274,3 +274,42 @@ def test_robots_are_shared_round_robin_and_pushes_aim_at_the_boxes():
                     elif axis != normal and np.linalg.norm(v) < 0.25:
                         along += 1
     assert toward >= 20 and along >= 20, (toward, along)
+
+
+TIAGO = Path(__file__).parent / "data" / "robots" / "tiago_arm.toml"
+
+
+def test_drawn_boxes_keep_the_clearance_from_a_large_fixed_base():
+    """TIAGo's mobile base and torso are welded to the world, right beside the arm: a box drawn
+    there would start inside the clearance (every cycle below it) or overlap the base (the
+    scenario refused). Every drawn box keeps the clearance from the base, and the distance the
+    draw uses is the simulated robot's (MuJoCo on the plant's geometry, within 1e-5 m)."""
+    import mujoco
+
+    from leadthrough.scenario import scenario_from_dict
+    from leadthrough.sim.plant import Plant, PlantConfig
+
+    robot = str(TIAGO.resolve())
+    model = model_for(robot)
+    assert model.base_bodies  # the base, the torso, the antennas ...
+    boxes = 0
+    for seed in range(12):
+        table = random_scenario(seed, robot)
+        scenario = scenario_from_dict(table)
+        if not scenario.obstacles:
+            continue
+        plant = Plant(model, PlantConfig(), scenario.obstacles)
+        m, d = plant.mj_model, plant.mj_data
+        plant.reset(np.array(table["robot"]["q0"]))
+        mujoco.mj_kinematics(m, d)
+        base_geoms = [g for g in range(m.ngeom) if m.geom_contype[g] == 1 and m.body_weldid[m.geom_bodyid[g]] == 0]
+        fromto = np.zeros(6)
+        for i, obstacle in enumerate(table["obstacles"]):
+            og = m.geom(f"obstacle_{i}").id
+            truth = min(mujoco.mj_geomDistance(m, d, g, og, 10.0, fromto) for g in base_geoms)
+            center, size = np.array(obstacle["box"]["center"]), np.array(obstacle["box"]["size"])
+            drawn = base_box_distance(model, center, size)
+            assert drawn == pytest.approx(truth, abs=1e-5), (seed, i)
+            assert truth > CLEARANCE, (seed, i, truth)
+            boxes += 1
+    assert boxes >= 10

@@ -235,3 +235,49 @@ def test_mass_welded_to_a_moving_link_counts_and_the_plant_matches_the_model(tmp
     pin_mass = sum(model.pin_model.inertias[j].mass for j in range(1, model.pin_model.njoints))
     assert pin_mass == pytest.approx(1.2)
     assert float(mj.body_mass[2:].sum()) == pytest.approx(pin_mass, abs=1e-12)
+
+
+_NOT_PHYSICAL = ('<inertial><mass value="0.01"/><inertia ixx="-3.5e-8" ixy="0" ixz="0" iyy="3.5e-8" iyz="0" '
+                 'izz="9e-8"/></inertial>')  # TIAGo's base_antenna_left_link
+_L2 = f'<inertial><origin xyz="0 0 0.1"/><mass value="0.5"/>{_INERTIA}</inertial>'
+
+
+def _with_antenna(text: str) -> str:
+    return text.replace("</robot>", '<joint name="antenna_joint" type="fixed"><parent link="base"/>'
+                        f'<child link="antenna"/></joint><link name="antenna">{_NOT_PHYSICAL}</link></robot>')
+
+
+def test_a_link_welded_to_the_base_may_carry_any_inertia(tmp_path):
+    """The antenna never moves: the model and the simulated robot take the URDF; the same
+    inertia on the tool (it moves with j2) is refused, and locking j1 welds l1 to the base."""
+    from leadthrough.sim.mujoco_model import build_mujoco
+
+    path = tmp_path / "a.urdf"
+    path.write_text(_with_antenna(_two_link_urdf(_L2)))
+    model = robot_from_urdf(path, tcp="tool")
+    mj, _, _ = build_mujoco(model, 1e-3)
+    assert model.n == 2 and mj.nv == 2
+    moving = mj.body_weldid != 0
+    assert float(mj.body_mass[moving].sum()) == pytest.approx(0.5 + 0.5, abs=1e-12)
+    assert float(mj.body_mass[~moving].sum()) == 0.0  # the base and the antenna act on nothing
+    path.write_text(_with_antenna(_two_link_urdf(_L2, welded=_NOT_PHYSICAL)))
+    with pytest.raises(RobotModelError, match=r"^link 'tool' of a.urdf has an inertia tensor with principal moments"):
+        robot_from_urdf(path, tcp="tool")
+    bad_l1 = _two_link_urdf(_L2).replace(f'<mass value="0.5"/>{_INERTIA}</inertial></link>\n  <joint name="j2"',
+                                        f'<mass value="0.01"/>{_NOT_PHYSICAL[28:]}</link>\n  <joint name="j2"', 1)
+    assert bad_l1 != _two_link_urdf(_L2)
+    path.write_text(bad_l1)
+    with pytest.raises(RobotModelError, match=r"^link 'l1' of a.urdf has an inertia tensor"):
+        robot_from_urdf(path, tcp="tool")
+    locked = robot_from_urdf(path, tcp="tool", locked_joints=["j1"])
+    assert locked.n == 1 and build_mujoco(locked, 1e-3)[0].nv == 1
+
+
+def test_static_links_are_the_ones_welded_to_the_root():
+    from leadthrough.robot.urdf_tree import static_links
+
+    tree = {"a": ("fixed", "world", "base"), "j1": ("revolute", "base", "l1"), "f": ("fixed", "l1", "tool"),
+            "g": ("fixed", "base", "antenna"), "w": ("continuous", "base", "wheel"), "h": ("fixed", "wheel", "cap")}
+    assert static_links(tree) == {"world", "base", "antenna"}
+    assert static_links(tree, ["w"]) == {"world", "base", "antenna", "wheel", "cap"}
+    assert static_links(tree, ["j1", "w"]) == {"world", "base", "antenna", "wheel", "cap", "l1", "tool"}

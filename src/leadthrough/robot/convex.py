@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ConvexBody", "box_convex", "coal_convex", "convex_bodies"]
+__all__ = ["ConvexBody", "base_bodies", "box_convex", "coal_convex", "convex_bodies"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -57,12 +57,21 @@ def convex_bodies(pin_model, geometry_model, owner_link) -> tuple[ConvexBody, ..
 
     ``owner_link(name) -> link`` maps a link welded by a locked joint to the link it is welded
     to; the fixed base's geometry is skipped (no constraint can move it)."""
+    return _bodies(pin_model, geometry_model, owner_link, base=False)
+
+
+def base_bodies(pin_model, geometry_model, owner_link) -> tuple[ConvexBody, ...]:
+    """The fixed base's convex bodies (joint 0: ``placement`` is in the world frame)."""
+    return _bodies(pin_model, geometry_model, owner_link, base=True)
+
+
+def _bodies(pin_model, geometry_model, owner_link, base: bool) -> tuple[ConvexBody, ...]:
     import coal
     import pinocchio as pin
 
     bodies = []
     for obj in geometry_model.geometryObjects:
-        if obj.parentJoint == 0:
+        if (obj.parentJoint == 0) != base:
             continue
         frame = pin_model.frames[obj.parentFrame]
         name = frame.name if frame.type == pin.FrameType.BODY else pin_model.frames[frame.parentFrame].name

@@ -23,9 +23,9 @@ import pinocchio as pin
 from ..errors import ConfigError, RobotModelError, choices_text
 from .. import _checks
 from .capsules import Capsule, fit_capsule, geometry_spheres
-from .convex import ConvexBody, convex_bodies
+from .convex import ConvexBody, base_bodies, convex_bodies
 from .friction import FrictionParameters
-from .urdf_tree import joint_tree
+from .urdf_tree import joint_tree, static_links
 from .spec import DEFAULT_ACCELERATION_LIMIT, DEFAULT_ARMATURE_ACCELERATION, RobotSpec
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -146,6 +146,7 @@ class RobotModel:
         self.geometry_model = geom
         self._data = model.createData()
         self._convex = _SharedCache()
+        self._base = _SharedCache()
 
     @property
     def convex_bodies(self) -> tuple[ConvexBody, ...]:
@@ -154,6 +155,14 @@ class RobotModel:
         if self._convex.value is None:
             self._convex.value = convex_bodies(self.pin_model, self.geometry_model, self._owner_link)
         return self._convex.value
+
+    @property
+    def base_bodies(self) -> tuple[ConvexBody, ...]:
+        """The fixed base's convex collision geometry, placed in the world frame (no joint moves
+        it, so no controller keeps it from an obstacle), built on first use."""
+        if self._base.value is None:
+            self._base.value = base_bodies(self.pin_model, self.geometry_model, self._owner_link)
+        return self._base.value
 
     # -- construction -------------------------------------------------------------------------
     def _check_joint_types(self, model) -> None:
@@ -165,11 +174,14 @@ class RobotModel:
                     "continuous and prismatic joints (lock the others with locked_joints)")
 
     def _check_link_inertias(self, root) -> None:
-        """Every <inertial> of the URDF is physical: mass >= 0, a symmetric inertia tensor with
-        positive principal moments that satisfy the triangle inequality (A + B >= C)."""
+        """Every <inertial> of a link that moves is physical: mass >= 0, a symmetric inertia
+        tensor with positive principal moments that satisfy the triangle inequality (A + B >=
+        C). A link welded to the base (by fixed or locked joints only) never moves and its
+        inertia enters no dynamics: a mobile robot's antenna is not a reason to refuse its arm."""
+        static = static_links(self._joint_tree, self.spec.locked_joints)
         for link in root.iter("link"):
             inertial = link.find("inertial")
-            if inertial is None:
+            if inertial is None or link.get("name") in static:
                 continue
             name = link.get("name")
             mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")

@@ -5,8 +5,8 @@ Run ``seed`` of a campaign over the robots ``robots`` uses ``robots[seed % len(r
 --seed SEED --robot ROBOT``) and the scenario :func:`random_scenario` draws from ``seed``:
 
 * a start pose within 0.3 rad of the robot's home (clear of the joint limits);
-* up to three boxes placed close to the arm's links, clear of the clearance by 2 cm at least,
-  and in half the runs a box in front of the tool, its face 3-12 cm beyond the clearance;
+* up to three boxes placed close to the arm's links, clear of the clearance by 2 cm at least
+  (and of the fixed base by the clearance), and in half the runs a box in front of the tool, its face 3-12 cm beyond the clearance;
 * two to four operator segments: pushes along an axis with cross-talk, pushes aimed at a box
   (the axis from the tool to the nearest point of the box), pushes along a face of a box (an
   axis parallel to the face nearest to the tool), turns, goals, releases of the enabling
@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ...io.robot_files import bundled_robot_names, load_robot
+from ...robot.convex import box_convex
 from ...sim.faults import FAULT_KINDS
 
 CLEARANCE = 0.05  # [m] every run's clearance
@@ -73,9 +74,32 @@ def capsule_box_distances(model, q: np.ndarray, center: np.ndarray, size: np.nda
     return d - radii
 
 
+def base_box_distance(model, center: np.ndarray, size: np.ndarray) -> float:
+    """[m] the smallest distance from an axis-aligned box to the robot's fixed base geometry
+    (inf without any): coal, on the base's convex bodies."""
+    import coal
+
+    bodies = model.base_bodies
+    if not bodies:
+        return math.inf
+    box, _, keep = box_convex(0.5 * np.asarray(size, dtype=float))
+    at = coal.Transform3s(np.eye(3), np.asarray(center, dtype=float))
+    best = math.inf
+    for body in bodies:
+        result = coal.DistanceResult()
+        placement = coal.Transform3s(body.placement[:3, :3], body.placement[:3, 3])
+        best = min(best, coal.distance(body.shape, placement, box, at, coal.DistanceRequest(), result))
+    del keep
+    return best
+
+
 def _clear(model, q0, center, size) -> bool:
+    """A drawn box leaves every link capsule free by the clearance and MIN_GAP, is above the
+    floor, and keeps the clearance from the fixed base (which no controller can move away:
+    on a mobile robot's arm the drawn boxes would otherwise land against its torso)."""
     return bool(np.all(capsule_box_distances(model, q0, center, size) > CLEARANCE + MIN_GAP)
-                and center[2] - 0.5 * size[2] > -0.05)
+                and center[2] - 0.5 * size[2] > -0.05
+                and base_box_distance(model, center, size) > CLEARANCE)
 
 
 def _nearest_point(center: np.ndarray, size: np.ndarray, point: np.ndarray) -> np.ndarray:
