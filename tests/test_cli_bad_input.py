@@ -682,6 +682,14 @@ case("drive-unknown-flag", ["drive", "{tmp}/s.toml", "--out", "{tmp}/o", "--fast
 # -- the other commands' flags, and the top level --------------------------------------------------
 CAMPAIGN_HEADER = ('{"format": "leadthrough-campaign-runs", "version": 1, "runs": 4, "seed": 0, "robots": ["panda"], '
                    '"robot_files_sha256": {}}\n')
+_FLAT_ARM = ('<robot name="f"><link name="b"/><link name="c"><inertial><mass value="1"/><inertia ixx="0.01" '
+             'iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial><collision><geometry><mesh filename="flat.obj"/>'
+             '</geometry></collision></link><joint name="j" type="revolute"><parent link="b"/><child link="c"/>'
+             '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint></robot>')
+case("campaign-robot-the-simulator-refuses", ["campaign", "--robot", "{tmp}/f.toml", "--runs", "1", "--out", "{tmp}/c"],
+     r"MuJoCo cannot build the simulated f from f.urdf: at least 4 vertices required; Element name 'flat'",
+     {"f.toml": 'name = "f"\nurdf = "f.urdf"\ntcp = "c"\n', "f.urdf": _FLAT_ARM,
+      "flat.obj": "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nf 1 2 3\n"})
 case("campaign-runs-zero", ["campaign", "--runs", "0", "--out", "{tmp}/c"], r"--runs = 0: must be an integer >= 1")
 case("campaign-runs-text", ["campaign", "--runs", "many"], r"argument --runs: invalid int value: 'many'")
 case("campaign-processes-text", ["campaign", "--processes", "all"], r"argument --processes: invalid int value")
