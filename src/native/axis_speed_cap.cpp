@@ -145,17 +145,22 @@ double AxisSpeedCap::row_holds(const Eigen::Map<const RowMat6X>& J, const Eigen:
     const double na = k_row_.dot(a);   // a N a^T = |N a^T|^2
     if (na > ROW_HOLDABLE * scale * scale) {
       k_row_ *= dt / na;   // kappa = N c^T / (c N c^T): c kappa = 1, J kappa = 0
-      double speed = INF;
+      // joint j allows sd in [(-share_j - s_j room k_j) / |h_j|, (share_j - s_j room k_j) / |h_j|],
+      // s_j = copysign(1, h_j) (+0 counts as positive): the smallest upper end is the hold's
+      // speed, and a hold below the largest lower end is none (axis_speed_cap.py: _row_holds)
+      double speed = INF, floor = -INF;
       for (int j = 0; j < n; ++j) {
         const double hj = w[j] * sign - k_row_[j] * (approach / dt);   // h = sign w - (c w sign) kappa
         h_row_[j] = hj;
-        const double sgn = hj > 0.0 ? 1.0 : (hj < 0.0 ? -1.0 : (std::isnan(hj) ? hj : 0.0));
-        speed = np_min(speed, (qd_share_[j] - sgn * room * k_row_[j]) / (std::fabs(hj) + 1e-300));
+        const double absh = std::fabs(hj) + 1e-300;
+        const double side = std::copysign(1.0, hj) * k_row_[j] * room;   // s_j room k_j
+        speed = np_min(speed, (qd_share_[j] - side) / absh);
+        floor = np_max(floor, (-qd_share_[j] - side) / absh);
       }
       if (speed > 0.0) {
         for (int j = 0; j < n; ++j) h_row_[j] = (h_row_[j] + (room / speed) * k_row_[j]) * sign;
         const double held = py_min(speed, joint_cap(h_row_, q, direction, deceleration));
-        if (held > bound) bound = held;   // Python's max(bound, held)
+        if (held >= floor && held > bound) bound = held;   // Python's max(bound, held)
       }
     }
     cap = py_min(cap, bound);

@@ -93,6 +93,10 @@ class AxisSpeedCap:
         self._w_held = np.zeros(n)
         self._k_row = np.zeros(n)
         self._h_row = np.zeros(n)
+        self._absh_row = np.zeros(n)
+        self._side_row = np.zeros(n)
+        self._end_row = np.zeros(n)
+        self._ja_row = np.zeros(6)
         self._has_held = False
 
     def reset(self) -> None:
@@ -210,12 +214,23 @@ class AxisSpeedCap:
         (``|h_j sd + room k_j| <= share_j``) and its joint cap, and at least ``ROW_SHARE`` of
         sd_i (the axis itself slows before the row binds when the null space cannot help:
         a witness point jumping raised a row's c w by 16 % in one cycle, campaign seed 10957
-        ur5). Only rows whose ``ROW_SHARE sd_i`` is below ``limit`` are looked at."""
+        ur5). Only rows whose ``ROW_SHARE sd_i`` is below ``limit`` are looked at.
+
+        The share holds on both sides: joint j allows ``sd`` in ``[(-share_j - s_j room k_j) /
+        |h_j|, (share_j - s_j room k_j) / |h_j|]`` (s_j = +-1, the sign of h_j; +0 counts as
+        positive, so a joint with h_j = 0 allows every sd or none). The hold's speed is the
+        smallest upper end, capped by its joint cap; a row whose hold at that speed is below
+        some joint's lower end (the null space's room k_j itself exceeds the share against h_j:
+        no sd holds the row) is not held, and its cap stays ``ROW_SHARE sd_i``."""
         cap = math.inf
         sign = -1.0 if direction < 0.0 else 1.0
         w_norm = math.sqrt(float(w @ w))
         k = self._k_row
         h = self._h_row
+        absh = self._absh_row
+        side = self._side_row
+        ja = self._ja_row
+        end = self._end_row
         for i in range(rows_A.shape[0]):
             room = float(rows_room[i])
             if not room >= ROW_ROOM:
@@ -229,20 +244,35 @@ class AxisSpeedCap:
             if not bound < limit:
                 continue
             # N a^T = a^T - J^T (J J^T)^-1 J a^T
-            _, y, info = _dposv(self._JJt, J @ a)
+            np.dot(J, a, out=ja)
+            _, y, info = _dposv(self._JJt, ja)
             np.dot(J.T, y, out=k)
             np.subtract(a, k, out=k)
             na = float(k @ a)  # a N a^T = |N a^T|^2
             if info == 0 and na > ROW_HOLDABLE * scale * scale:
                 k *= self.dt / na  # kappa = N c^T / (c N c^T): c kappa = 1, J kappa = 0
                 np.multiply(k, approach / self.dt, out=h)
-                np.subtract(w * sign, h, out=h)  # h = sign w - (c w sign) kappa
-                absh = np.abs(h) + 1e-300
-                speed = float(np.min((self._qd_share - np.sign(h) * room * k) / absh))
+                np.multiply(w, sign, out=absh)
+                np.subtract(absh, h, out=h)  # h = sign w - (c w sign) kappa
+                np.abs(h, out=absh)
+                absh += 1e-300
+                np.copysign(1.0, h, out=side)
+                side *= k
+                side *= room  # s_j room k_j
+                np.subtract(self._qd_share, side, out=end)
+                end /= absh
+                speed = float(end.min())  # the smallest upper end
+                np.negative(self._qd_share, out=end)
+                end -= side
+                end /= absh
+                floor = float(end.max())  # the largest lower end
                 if speed > 0.0:
-                    h += (room / speed) * k
+                    np.multiply(k, room / speed, out=side)
+                    h += side
                     h *= sign  # the joint motion per unit sd at that speed
-                    bound = max(bound, min(speed, self._joint_cap(h, q, direction, deceleration)))
+                    held = min(speed, self._joint_cap(h, q, direction, deceleration))
+                    if held >= floor:
+                        bound = max(bound, held)
             cap = min(cap, bound)
         return cap
 
