@@ -126,10 +126,7 @@ int SafetyConstraints::update(const double* q, const double* qd) {
     point_rows(row, qd);
     return count = row;
   }
-  if (damper_) {
-    damper_rows(P, qd);
-    return count = P;
-  }
+  if (damper_) return count = damper_rows(P, qd);
   fill_segments();
   return count = vertex_rows(P, qd);
 }
@@ -141,7 +138,7 @@ int SafetyConstraints::select_pairs() {
   return P;
 }
 
-void SafetyConstraints::damper_rows(int P, const double* qd) {
+int SafetyConstraints::damper_rows(int P, const double* qd) {
   // one row per near pair at the witness's segment point a + s (b - a) = link_point - radius n
   const int m = query.m;
   for (int r = 0; r < P; ++r) {
@@ -153,7 +150,36 @@ void SafetyConstraints::damper_rows(int P, const double* qd) {
     obstacle[r] = f - i * m;
     distance[r] = heights_[r];
   }
-  point_rows(P, qd);
+  // pairs about to bind: the segment ends that are not the witness and are within the band of
+  // the obstacle's supporting plane, h = d + n . (p_w - e) (safety_rows.py: _damper)
+  int row = P;
+  for (int r = 0; r < P; ++r) {
+    if (!(heights_[r] < support_below_)) continue;
+    const int i = row_body_[r];
+    const double s = query.s[sel_[r]];
+    const Eigen::Vector3d centre = query.placements[i].translation();
+    const Eigen::Vector3d axis = query.placements[i].rotation().col(2);
+    const double half = query.bodies[i].half_length, d = heights_[r];
+    for (int e = 0; e < 2; ++e) {
+      if (s == (e == 0 ? 0.0 : 1.0)) continue;   // the witness itself
+      const double sign = e == 0 ? -1.0 : 1.0;
+      Eigen::Vector3d end;
+      for (int c = 0; c < 3; ++c) end[c] = axis[c] * (sign * half) + centre[c];   // a = c - half z, b = c + half z
+      double dot = 0.0;
+      for (int c = 0; c < 3; ++c) dot += normals_(r, c) * (points_(r, c) - end[c]);
+      const double h = d + dot;
+      if (!(h <= d + support_band_)) continue;
+      points_.row(row) = end.transpose();
+      normals_.row(row) = normals_.row(r);
+      heights_[row] = h;
+      row_body_[row] = i;
+      obstacle[row] = obstacle[r];
+      distance[row] = d;
+      ++row;
+    }
+  }
+  point_rows(row, qd);
+  return row;
 }
 
 void SafetyConstraints::point_rows(int P, const double* qd) {

@@ -41,7 +41,7 @@ class SafetyConstraints {
   VecI link, obstacle, vertex, end;
 
  private:
-  void damper_rows(int P, const double* qd);
+  int damper_rows(int P, const double* qd);   // the rows written: witnesses, then near segment ends
   int select_pairs();
   int vertex_rows(int P, const double* qd);
   void fill_segments();

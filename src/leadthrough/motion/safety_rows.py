@@ -30,9 +30,10 @@ and affine in r_o, hence maximal at an end point and a vertex V. Two rows per ve
 Each row is divided by ``max(d, Delta') > 0`` (same feasible set) so that its right side
 becomes ``max(0, d - Delta')`` [m], the damper's, and rows are scaled alike for the solver.
 
-``"damper"``: a velocity damper on coal's witness points, one row per link–obstacle pair,
-with n the unit normal from the link witness towards the obstacle and ``J_p`` the Jacobian of
-the witness's segment point ``a + s (b - a)``::
+``"damper"``: a velocity damper on coal's witness points, one row per link–obstacle pair
+(plus one at each segment end near the obstacle's supporting plane for pairs about to bind,
+see :meth:`SafetyConstraints._damper`), with n the unit normal from the link witness towards
+the obstacle and ``J_p`` the Jacobian of the witness's segment point ``a + s (b - a)``::
 
     T_s n . (J_p + dt J̇_p) qd_{k+1}  <=  max(0, d_surface - Delta)
 
@@ -220,8 +221,8 @@ class SafetyConstraints:
             self.max_rows = k * sum(2 * len(v) for v in self._vertices)
         elif self.geometry == "convex":  # the witness and up to SUPPORT_POINTS near vertices per pair
             self.max_rows = k * m * (1 + SUPPORT_POINTS)
-        else:
-            self.max_rows = k * m
+        else:  # the witness and the segment's two ends per pair
+            self.max_rows = k * m * 3
         n = self.n
         self._A = np.zeros((self.max_rows, n))
         self._b = np.zeros(self.max_rows)
@@ -337,7 +338,18 @@ class SafetyConstraints:
     def _damper(self, dist: PairDistances, sel, links, obst, qd, data) -> int:
         """Capsule damper rows: one per near pair, at the witness's segment point
         ``a + s (b - a) = link_point - radius n`` (its velocity along n is the surface
-        witness's: they differ by ``omega x (radius n)``)."""
+        witness's: they differ by ``omega x (radius n)``); and, for pairs within
+        ``SUPPORT_ROOM`` of the clearance (+ margin), one at each segment end that is not the
+        witness (s != 0 for a, s != 1 for b) and is within ``support_band`` of the obstacle's
+        supporting plane at the witness, its height ``h = d + n . (p_w - e)`` (a lower bound
+        of that end's capsule-surface distance, as a convex body's vertex rows).
+
+        A segment parallel to a face or an edge (the xarm7's link 6 along a box edge, the
+        Panda's link 7 flat above a box: campaign seeds 10726, 10137) has its witness at one
+        end; as the segment tilts the witness slides or jumps to the other end within a
+        cycle, whose approach no row had bounded: the row's right side fell by 1.2 mm
+        (10726) and 7.6 mm (10137) in one cycle, the motion QP was infeasible and the relaxed
+        one took the tool off its axis."""
         P = sel.size
         points, normals, heights = self._points[:P], self._normals[:P], self._heights[:P]
         np.take(dist.normal.reshape(-1, 3), sel, axis=0, out=normals)
@@ -351,8 +363,32 @@ class SafetyConstraints:
         self._row_body[:P] = links
         self._obstacle[:P] = obst
         self._distance[:P] = heights
-        self._point_rows(P, qd, data)
-        return P
+        row = P
+        query = self.query
+        s_flat = dist.s.reshape(-1)
+        for r in np.flatnonzero(heights < self._support_below).tolist():
+            i = int(links[r])
+            s = float(s_flat[sel[r]])
+            centre = query._placements[i].translation
+            axis = query._placements[i].rotation[:, 2]
+            half = query._half_length[i]
+            d = float(heights[r])
+            for sign, witness_end in ((-1.0, s == 0.0), (1.0, s == 1.0)):
+                if witness_end:
+                    continue
+                end = self._points[row]
+                np.multiply(axis, sign * half, out=end)
+                end += centre  # a = c - half z (s = 0), b = c + half z (s = 1)
+                h = d + float(normals[r] @ (points[r] - end))
+                if h <= d + self.support_band:
+                    self._normals[row] = normals[r]
+                    self._heights[row] = h
+                    self._row_body[row] = i
+                    self._obstacle[row] = obst[r]
+                    self._distance[row] = d
+                    row += 1
+        self._point_rows(row, qd, data)
+        return row
 
     def _damper_convex(self, dist: PairDistances, sel, links, obst, qd, data) -> int:
         """Damper rows for convex bodies: one at each pair's witness and, for pairs within
