@@ -150,11 +150,10 @@ int SafetyConstraints::damper_rows(int P, const double* qd) {
     obstacle[r] = f - i * m;
     distance[r] = heights_[r];
   }
-  // pairs about to bind: the segment ends that are not the witness and are within the band of
-  // the obstacle's supporting plane, h = d + n . (p_w - e) (safety_rows.py: _damper)
+  // the segment ends that are not the witness, whose height above the obstacle's supporting
+  // plane h = d + n . (p_w - e) is within the activation distance (safety_rows.py: _damper)
   int row = P;
   for (int r = 0; r < P; ++r) {
-    if (!(heights_[r] < support_below_)) continue;
     const int i = row_body_[r];
     const double s = query.s[sel_[r]];
     const Eigen::Vector3d centre = query.placements[i].translation();
@@ -168,7 +167,7 @@ int SafetyConstraints::damper_rows(int P, const double* qd) {
       double dot = 0.0;
       for (int c = 0; c < 3; ++c) dot += normals_(r, c) * (points_(r, c) - end[c]);
       const double h = d + dot;
-      if (!(h <= d + support_band_)) continue;
+      if (!(h <= query.activation_distance)) continue;
       points_.row(row) = end.transpose();
       normals_.row(row) = normals_.row(r);
       heights_[row] = h;

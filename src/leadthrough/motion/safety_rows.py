@@ -31,8 +31,8 @@ Each row is divided by ``max(d, Delta') > 0`` (same feasible set) so that its ri
 becomes ``max(0, d - Delta')`` [m], the damper's, and rows are scaled alike for the solver.
 
 ``"damper"``: a velocity damper on coal's witness points, one row per link–obstacle pair
-(plus one at each segment end near the obstacle's supporting plane for pairs about to bind,
-see :meth:`SafetyConstraints._damper`), with n the unit normal from the link witness towards
+(plus one at each segment end whose height above the obstacle's supporting plane is within
+the activation distance, see :meth:`SafetyConstraints._damper`), with n the unit normal from the link witness towards
 the obstacle and ``J_p`` the Jacobian of the witness's segment point ``a + s (b - a)``::
 
     T_s n . (J_p + dt J̇_p) qd_{k+1}  <=  max(0, d_surface - Delta)
@@ -338,11 +338,14 @@ class SafetyConstraints:
     def _damper(self, dist: PairDistances, sel, links, obst, qd, data) -> int:
         """Capsule damper rows: one per near pair, at the witness's segment point
         ``a + s (b - a) = link_point - radius n`` (its velocity along n is the surface
-        witness's: they differ by ``omega x (radius n)``); and, for pairs within
-        ``SUPPORT_ROOM`` of the clearance (+ margin), one at each segment end that is not the
-        witness (s != 0 for a, s != 1 for b) and is within ``support_band`` of the obstacle's
-        supporting plane at the witness, its height ``h = d + n . (p_w - e)`` (a lower bound
-        of that end's capsule-surface distance, as a convex body's vertex rows).
+        witness's: they differ by ``omega x (radius n)``); and one at each segment end that is
+        not the witness (s != 0 for a, s != 1 for b), along the same n, from the end's height
+        above the obstacle's supporting plane at the witness, ``h = d + n . (p_w - e)`` (a
+        lower bound of that end's capsule-surface distance, as a convex body's vertex rows),
+        if ``h`` is within the activation distance: like a pair's own row, an end's row
+        appears where it allows every point speed up to ``ACTIVATION_SPEED``. (Ends added
+        only for pairs within ``SUPPORT_ROOM`` of the clearance appeared already violated,
+        their end approaching at 7.8 cm/s where the damper allowed 5: seed 10107 ur10.)
 
         A segment parallel to a face or an edge (the xarm7's link 6 along a box edge, the
         Panda's link 7 flat above a box: campaign seeds 10726, 10137) has its witness at one
@@ -366,7 +369,7 @@ class SafetyConstraints:
         row = P
         query = self.query
         s_flat = dist.s.reshape(-1)
-        for r in np.flatnonzero(heights < self._support_below).tolist():
+        for r in range(P):
             i = int(links[r])
             s = float(s_flat[sel[r]])
             centre = query._placements[i].translation
@@ -380,7 +383,7 @@ class SafetyConstraints:
                 np.multiply(axis, sign * half, out=end)
                 end += centre  # a = c - half z (s = 0), b = c + half z (s = 1)
                 h = d + float(normals[r] @ (points[r] - end))
-                if h <= d + self.support_band:
+                if h <= self.activation_distance:
                     self._normals[row] = normals[r]
                     self._heights[row] = h
                     self._row_body[row] = i
