@@ -140,11 +140,54 @@ def test_damper_rate_matches_fd_of_coal_distance(panda, obstacles):
         d_plus = ref.compute(panda.capsule_segments(q + h * qd)).distance.copy()
         d_minus = ref.compute(panda.capsule_segments(q - h * qd)).distance.copy()
         fd = (d_plus - d_minus) / (2 * h)
-        for r in range(rows.count):
+        for r in np.flatnonzero(rows.end[:rows.count] < 0):  # the witness rows (the ends': below)
             i, j = rows.link[r], rows.obstacle[r]
             assert predicted[r] == pytest.approx(fd[i, j], rel=1e-5, abs=1e-8), (i, j, rows.distance[r])
             checked[int(j)] += 1
     assert min(checked.values()) >= 50 * len(panda.capsules) // 2
+
+
+def test_damper_end_rows_bound_each_segment_end(panda, obstacles):
+    """Capsule damper rows at the segment ends that are not the witness (campaign seeds 10726
+    xarm7, 10137 panda: a segment parallel to a face or an edge moved its witness to the other
+    end within a cycle): one per such end whose height above the obstacle's supporting plane
+    at the witness, h = d + n . (p_w - e), is within the activation distance; the row is the
+    damper at that end (its rate is -T_s d/dt of h with the plane fixed), and its room is at
+    most the room of the end's own capsule-surface distance (h is a lower bound)."""
+    act = 0.15
+    sc = SafetyConstraints(panda, obstacles, CLEAR, TS, DT, formulation="damper", activation_distance=act)
+    rng = np.random.default_rng(11)
+    h = 1e-6
+    ends = 0
+    for q in near_configurations(panda, obstacles, 60, seed=5):
+        qd = rng.normal(0.0, 1.0, panda.n)
+        rows = sc.update(q, np.zeros(panda.n))
+        dist = rows.distances
+        seg = panda.capsule_segments(q)
+        seg_plus, seg_minus = panda.capsule_segments(q + h * qd), panda.capsule_segments(q - h * qd)
+        expected = 0
+        for i, j in zip(*np.nonzero(dist.distance <= act)):
+            n, s, d = dist.normal[i, j], dist.s[i, j], dist.distance[i, j]
+            p_w = seg[i, 0] + s * (seg[i, 1] - seg[i, 0])
+            for e in (0, 1):
+                height = d + n @ (p_w - seg[i, e])
+                want = s != float(e) and height <= act
+                got = np.flatnonzero((rows.link == i) & (rows.obstacle == j) & (rows.end == e))
+                assert got.size == int(want), (i, j, e, s, height)
+                if not want:
+                    continue
+                expected += 1
+                r = int(got[0])
+                rate = -(n @ (seg_plus[i, e] - seg_minus[i, e])) / (2 * h)  # d/dt h, plane fixed
+                assert -(rows.A[r] / DT) @ qd / TS == pytest.approx(rate, rel=1e-5, abs=1e-8)
+                assert rows.room[r] == pytest.approx(max(0.0, height - CLEAR - sc.margin), abs=1e-12)
+                # the plane supports the obstacle (every vertex beyond it): h bounds the end's
+                # capsule-surface distance from below
+                p_obstacle = dist.link_point[i, j] + d * n
+                assert float(np.min((obstacles[j].vertices - p_obstacle) @ n)) >= -1e-6
+        assert expected == int(np.count_nonzero(rows.end[:rows.count] >= 0))
+        ends += expected
+    assert ends >= 50
 
 
 def test_vertex_rows_are_the_end_point_terms_fd(panda, obstacles):
@@ -287,7 +330,10 @@ def test_rows_exactly_for_pairs_within_activation(panda, obstacles, formulation)
         assert np.all(rows.distance <= act)
         for i in range(len(panda.capsules)):
             for j, o in enumerate(obstacles):
-                n_rows = int(np.sum((rows.link == i) & (rows.obstacle == j)))
+                pair = (rows.link == i) & (rows.obstacle == j)
+                if formulation == "damper":  # the witness's row (its ends': test_damper_end_rows_bound_...)
+                    pair &= rows.end < 0
+                n_rows = int(np.sum(pair))
                 expected = (1 if formulation == "damper" else 2 * len(o.vertices)) if dist[i, j] <= act else 0
                 assert n_rows == expected
         # rows live in the preallocated buffers, which never grow
@@ -298,7 +344,7 @@ def test_rows_exactly_for_pairs_within_activation(panda, obstacles, formulation)
         assert rows.A.shape == (rows.count, panda.n) and rows.b.shape == (rows.count,)
         seen_rows += rows.count
     assert seen_rows > 0
-    expected_max = len(panda.capsules) * (len(obstacles) if formulation == "damper"
+    expected_max = len(panda.capsules) * (3 * len(obstacles) if formulation == "damper"  # witness + 2 ends
                                           else sum(2 * len(o.vertices) for o in obstacles))
     assert sc.max_rows == expected_max
 
@@ -440,7 +486,7 @@ def test_damper_rows_are_next_step_rates_of_body_points(panda, obstacles, geomet
     sc = SafetyConstraints(panda, obstacles, CLEAR, TS, DT, activation_distance=np.inf, geometry=geometry)
     pm, data = panda.pin_model, panda.new_data()
     rng = np.random.default_rng(3)
-    h = 1e-6
+    h = 1e-5  # (1e-6: the second difference's rounding, ~1e-16 / h^2, reached 1e-6 at a segment end)
     support_rows = 0
 
     def point_in_world(q, joint, local):

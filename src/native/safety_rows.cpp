@@ -64,6 +64,7 @@ void SafetyConstraints::finish(int rows) {
   points_ = normals_ = RowMat3::Zero(point_rows_max, 3);
   heights_ = Eigen::VectorXd::Zero(point_rows_max);
   row_body_.assign(point_rows_max, 0);
+  row_end_.assign(point_rows_max, -1);
   c_ = cdot_ = Eigen::VectorXd::Zero(n);
 }
 
@@ -149,6 +150,7 @@ int SafetyConstraints::damper_rows(int P, const double* qd) {
     row_body_[r] = i;
     obstacle[r] = f - i * m;
     distance[r] = heights_[r];
+    row_end_[r] = -1;
   }
   // the segment ends that are not the witness, whose height above the obstacle's supporting
   // plane h = d + n . (p_w - e) is within the activation distance (safety_rows.py: _damper)
@@ -174,10 +176,12 @@ int SafetyConstraints::damper_rows(int P, const double* qd) {
       row_body_[row] = i;
       obstacle[row] = obstacle[r];
       distance[row] = d;
+      row_end_[row] = e;
       ++row;
     }
   }
   point_rows(row, qd);
+  for (int r = 0; r < row; ++r) end[r] = row_end_[r];
   return row;
 }
 

@@ -62,6 +62,7 @@ class SafetyConstraints {
   RowMat3 points_, normals_;
   Eigen::VectorXd heights_;
   std::vector<int> row_body_;
+  std::vector<int> row_end_;   // the capsule damper rows' segment end (-1: the witness)
   Eigen::VectorXd c_, cdot_;
 };
 

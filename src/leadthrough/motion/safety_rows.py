@@ -120,7 +120,9 @@ class SafetyRows:
             ``model.convex_bodies`` (convex); ``SafetyConstraints.query.body_link`` names it.
         obstacle: (count,) obstacle index of each row.
         vertex: (count,) obstacle vertex index ("vertex"), -1 ("damper").
-        end: (count,) segment end of the row, 0 = a (s = 0), 1 = b (s = 1) ("vertex"), -1 ("damper").
+        end: (count,) segment end of the row, 0 = a (s = 0), 1 = b (s = 1) ("vertex"; "damper"
+            with capsules: the row at that end, :meth:`SafetyConstraints._damper`), -1 (a
+            damper row at the witness or a convex body's point).
         distance: [m] (count,) signed capsule-surface distance of each row's pair.
         pair_distance: [m] (k, m) distance of every pair computed this cycle (+inf: beyond the
             pre-filter; see :class:`PairDistances`, also available as ``distances``).
@@ -366,6 +368,7 @@ class SafetyConstraints:
         self._row_body[:P] = links
         self._obstacle[:P] = obst
         self._distance[:P] = heights
+        self._end[:P] = -1
         row = P
         query = self.query
         s_flat = dist.s.reshape(-1)
@@ -376,7 +379,7 @@ class SafetyConstraints:
             axis = query._placements[i].rotation[:, 2]
             half = query._half_length[i]
             d = float(heights[r])
-            for sign, witness_end in ((-1.0, s == 0.0), (1.0, s == 1.0)):
+            for e, sign, witness_end in ((0, -1.0, s == 0.0), (1, 1.0, s == 1.0)):
                 if witness_end:
                     continue
                 end = self._points[row]
@@ -389,6 +392,7 @@ class SafetyConstraints:
                     self._row_body[row] = i
                     self._obstacle[row] = obst[r]
                     self._distance[row] = d
+                    self._end[row] = e
                     row += 1
         self._point_rows(row, qd, data)
         return row
