@@ -228,3 +228,19 @@ def test_a_row_the_null_space_holds_caps_the_axis_at_the_holding_speed(backend):
     assert _row_cap(cls, [1.0, 0.0, 0.0], room) == pytest.approx(AXIS_SPEED_SHARE * 5.0 + room, rel=1e-8)
     assert _row_cap(cls, [1.0, 1.0, 0.0], room) == pytest.approx(ROW_SHARE * room / 1.0, rel=1e-8)
     assert _row_cap(cls, [-1.0, 0.0, 0.0], room) == pytest.approx(AXIS_SPEED_SHARE * 5.0 / 0.5, rel=1e-8)
+
+
+# 1000-run campaign (seed 10000) seeds whose commanded tool left its axis where a capsule
+# segment lay parallel to a box edge (10726 xarm7, link 6: its witness slid from one end to the
+# other within five cycles while the null space whirled at 0.8 rad/s to hold it, and the
+# row's right side fell by 1.2 mm in a cycle) or face (10137 panda, link 7: the witness jumped
+# from s = 1 to s = 0, the right side fell by 7.6 mm): no row bounded the other end. The
+# capsule damper now has a row at each segment end (before: 220 and 31 off-axis cycles, 77 and
+# 1 QP fallbacks). 10107 ur10 (0 before) went to 15 off-axis cycles when the end rows were
+# added only for pairs within SUPPORT_ROOM of the clearance: an end row appeared violated.
+END_SEEDS = {10107: "ur10", 10137: "panda", 10726: "xarm7"}
+
+
+@pytest.mark.parametrize("seed", sorted(END_SEEDS), ids=lambda s: f"{s}-{END_SEEDS[s]}")
+def test_a_segment_parallel_to_an_obstacle_keeps_the_tool_on_its_axis(seed):
+    assert_on_axis_and_safe(campaign_metrics(seed, END_SEEDS), qp_failures=0)
