@@ -23,8 +23,8 @@ template <class L> bool cholesky_ok(const L& llt) { return llt.info() == Eigen::
 }  // namespace
 
 AxisSpeedCap::AxisSpeedCap(int n_, const double* q_min_, const double* q_max_, const double* qd_max,
-                           const double* qdd_max, double dt_)
-    : n(n_), dt(dt_), llt_(n_) {
+                           const double* qdd_max, double dt_, double braking_time_)
+    : n(n_), dt(dt_), braking_time(braking_time_), llt_(n_) {
   q_min = Eigen::Map<const Eigen::VectorXd>(q_min_, n);
   q_max = Eigen::Map<const Eigen::VectorXd>(q_max_, n);
   qd_share_ = AXIS_SPEED_SHARE * Eigen::Map<const Eigen::VectorXd>(qd_max, n);
@@ -127,6 +127,14 @@ double AxisSpeedCap::row_holds(const Eigen::Map<const RowMat6X>& J, const Eigen:
   double cap = INF;
   const double sign = direction < 0.0 ? -1.0 : 1.0;
   const double w_norm = std::sqrt(w.squaredNorm());
+  // the deceleration the axis plans with (as in joint_cap), and the speed up to which it can
+  // follow a falling share (axis_speed_cap.py: _row_holds)
+  double brake = deceleration * BRAKING_SHARE, slowest = INF;
+  for (int j = 0; j < n; ++j) slowest = np_min(slowest, qdd_share_[j] / (std::fabs(w[j]) + 1e-300));
+  brake = py_min(brake, slowest);
+  const double tb = braking_time;
+  const double v_star = brake * tb / ROW_SHARE;
+  const double adt = brake * dt;
   for (int r = 0; r < rows; ++r) {
     const double room = rows_room[r];
     if (!(room >= ROW_ROOM)) continue;
@@ -135,7 +143,12 @@ double AxisSpeedCap::row_holds(const Eigen::Map<const RowMat6X>& J, const Eigen:
     const double approach = aw * sign;
     const double scale = std::sqrt(a.squaredNorm()) + 1e-300;
     if (!(approach > 1e-9 * scale * w_norm)) continue;
-    double bound = ROW_SHARE * room * dt / approach;   // sd <= share room dt / (A w)
+    const double binding = room * dt / approach;   // sd_i
+    double bound = ROW_SHARE * binding;              // sd <= share room dt / (A w)
+    if (bound > v_star) {   // the braking curve that meets the falling share at v*
+      const double reach = v_star * v_star + 2.0 * brake * tb * (binding - v_star / ROW_SHARE);
+      bound = py_min(bound, std::sqrt(adt * adt + reach) - adt);
+    }
     if (!(bound < limit)) continue;
     // N a^T = a^T - J^T (J J^T)^-1 J a^T
     ja6_.noalias() = J * a;

@@ -18,14 +18,16 @@ constexpr double BRAKING_SHARE = 0.8;      // of the deceleration the cap may as
 
 class AxisSpeedCap {
  public:
-  AxisSpeedCap(int n, const double* q_min, const double* q_max, const double* qd_max, const double* qdd_max, double dt);
+  // braking_time [s]: T_s of the obstacle rows (axis_speed_cap.py)
+  AxisSpeedCap(int n, const double* q_min, const double* q_max, const double* qd_max, const double* qdd_max, double dt,
+               double braking_time = 0.2);
   void reset() { has_last_w_ = false; }
   // J (6, n) and rows_A (rows, n) row-major; rows_A, rows_room may be null (rows = 0)
   double update(const double* J, const double* q, const double* gamma, double sigma, double sigma_dot,
                 double sigma_dot_ref, double deceleration, int rows, const double* rows_A, const double* rows_room);
 
   int n;
-  double dt;
+  double dt, braking_time;
   Eigen::VectorXd q_min, q_max;
 
  private:

@@ -236,11 +236,11 @@ void bind_blocks(nb::module_& m) {
   // -- motion/axis_speed_cap.py -------------------------------------------------------------
   nb::class_<AxisSpeedCap>(m, "AxisSpeedCap")
       .def("__init__", [](AxisSpeedCap* self, const In& q_min, const In& q_max, const In& qd_max, const In& qdd_max,
-                          double dt) {
+                          double dt, double braking_time) {
              const std::size_t n = qd_max.size();
              new (self) AxisSpeedCap(static_cast<int>(n), entries(q_min, n, "q_min"), entries(q_max, n, "q_max"),
-                                     qd_max.data(), entries(qdd_max, n, "qdd_max"), dt);
-           }, "q_min"_a, "q_max"_a, "qd_max"_a, "qdd_max"_a, "dt"_a)
+                                     qd_max.data(), entries(qdd_max, n, "qdd_max"), dt, braking_time);
+           }, "q_min"_a, "q_max"_a, "qd_max"_a, "qdd_max"_a, "dt"_a, "braking_time"_a = 0.2)
       .def("reset", &AxisSpeedCap::reset)
       .def("update", [](AxisSpeedCap& c, const In& J, const In& q, const In& gamma, double sigma, double sigma_dot,
                         double sigma_dot_ref, double deceleration, const In& rows_A, const In& rows_room) {

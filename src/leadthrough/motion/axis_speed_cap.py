@@ -63,10 +63,13 @@ class AxisSpeedCap:
         q_min, q_max [rad]: the position limits the joints must stop before (+-inf: none).
         qd_max [rad/s], qdd_max [rad/s^2]: the joints' velocity and acceleration limits.
         dt [s]: the control period (the obstacle rows act on qd_{k+1} = qd_k + dt u).
+        braking_time [s]: T_s of the obstacle rows (19) (``SafetyConfig.braking_time``): a
+            row's room falls at (its approach per unit speed / T_s) times the axis speed.
     """
 
-    def __init__(self, q_min, q_max, qd_max, qdd_max, dt: float = 0.004):
+    def __init__(self, q_min, q_max, qd_max, qdd_max, dt: float = 0.004, braking_time: float = 0.2):
         self.dt = float(dt)
+        self.braking_time = float(braking_time)
         self.q_min = np.asarray(q_min, dtype=float)
         self.q_max = np.asarray(q_max, dtype=float)
         qd_max = np.asarray(qd_max, dtype=float)
@@ -216,6 +219,17 @@ class AxisSpeedCap:
         a witness point jumping raised a row's c w by 16 % in one cycle, campaign seed 10957
         ur5). Only rows whose ``ROW_SHARE sd_i`` is below ``limit`` are looked at.
 
+        That share falls with the row's room: the row is T_s times the point's approach
+        (``c = T_s n . J_p``), so the room falls at ``(c w / T_s) sd``, sd_i at ``sd / T_s`` and
+        the share at ``ROW_SHARE sd / T_s`` [m/s^2], faster than the axis can brake once
+        ``ROW_SHARE sd > a T_s`` (a: the deceleration the cap
+        plans its joints' stops with, :meth:`_joint_cap`). Above ``v* = a T_s / ROW_SHARE``
+        the bound is the braking curve that meets it there: ``v^2 + 2 a dt v = v*^2 + 2 a T_s
+        (sd_i - v* / ROW_SHARE)`` (constant deceleration a over the axis travel T_s sd_i the
+        room allows, one step of travel before the cap acts). The TALOS arm's shoulder (2
+        rad/s^2, 3.4 rad per m of axis) let the axis brake at 0.6 m/s^2 while the share of a
+        row 4.4 cm away fell at 0.94 m/s^2: 67 relaxed cycles (campaign seed 10074).
+
         The share holds on both sides: joint j allows ``sd`` in ``[(-share_j - s_j room k_j) /
         |h_j|, (share_j - s_j room k_j) / |h_j|]`` (s_j = +-1, the sign of h_j; +0 counts as
         positive, so a joint with h_j = 0 allows every sd or none). The hold's speed is the
@@ -225,6 +239,16 @@ class AxisSpeedCap:
         cap = math.inf
         sign = -1.0 if direction < 0.0 else 1.0
         w_norm = math.sqrt(float(w @ w))
+        # the deceleration the axis plans with (as in _joint_cap), and the speed up to which
+        # it can follow a falling share
+        absw = self._absw
+        np.abs(w, out=absw)
+        absw += 1e-300
+        np.divide(self._qdd_share, absw, out=self._decel)
+        brake = min(deceleration * BRAKING_SHARE, float(self._decel.min()))
+        tb = self.braking_time
+        v_star = brake * tb / ROW_SHARE
+        adt = brake * self.dt
         k = self._k_row
         h = self._h_row
         absh = self._absh_row
@@ -240,7 +264,11 @@ class AxisSpeedCap:
             scale = math.sqrt(float(a @ a)) + 1e-300
             if not approach > 1e-9 * scale * w_norm:
                 continue
-            bound = ROW_SHARE * room * self.dt / approach  # sd <= share room dt / (A w)
+            binding = room * self.dt / approach  # sd_i
+            bound = ROW_SHARE * binding  # sd <= share room dt / (A w)
+            if bound > v_star:  # the braking curve that meets the falling share at v*
+                reach = v_star * v_star + 2.0 * brake * tb * (binding - v_star / ROW_SHARE)
+                bound = min(bound, math.sqrt(adt * adt + reach) - adt)
             if not bound < limit:
                 continue
             # N a^T = a^T - J^T (J J^T)^-1 J a^T

@@ -139,7 +139,7 @@ class NativeReferenceKinematics:
 class NativeAxisSpeedCap:
     """Same arguments and methods as AxisSpeedCap."""
 
-    def __init__(self, q_min, q_max, qd_max, qdd_max, dt: float = 0.004):
+    def __init__(self, q_min, q_max, qd_max, qdd_max, dt: float = 0.004, braking_time: float = 0.2):
         qd_max = np.asarray(qd_max, dtype=float).reshape(-1)
         n = qd_max.size
 
@@ -148,7 +148,9 @@ class NativeAxisSpeedCap:
 
         self.dt = float(dt)
         self.q_min, self.q_max = vec(q_min), vec(q_max)
-        self._core = load_native().AxisSpeedCap(self.q_min, self.q_max, _floats(qd_max), vec(qdd_max), self.dt)
+        self.braking_time = float(braking_time)
+        self._core = load_native().AxisSpeedCap(self.q_min, self.q_max, _floats(qd_max), vec(qdd_max), self.dt,
+                                                self.braking_time)
         self.reset = self._core.reset
 
     def update(self, J: np.ndarray, q: np.ndarray, task: TaskTarget, deceleration: float,

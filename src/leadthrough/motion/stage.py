@@ -139,7 +139,8 @@ class MotionStage:
         self.relaxed = qps[1](n, TASK_ROWS + max_rows, config.qp_backend, recorder)
         self.redundancy = qps[2](n, dt, max_rows, config.qp_backend, recorder) if n > 6 else None
         self.braking = qps[3](n, dt, max_rows, config.qp_backend, recorder)
-        self.cap = Cap(self.bounds.q_min_inner, self.bounds.q_max_inner, self.qd_max, self.qdd_max, dt)
+        self.cap = Cap(self.bounds.q_min_inner, self.bounds.q_max_inner, self.qd_max, self.qdd_max, dt,
+                       safety.braking_time)
         self.references = References(n, dt)
         self.result = MotionResult(u=np.zeros(n))
         self._redundancy_b = np.zeros(max_rows)
