@@ -38,7 +38,8 @@ def test_a_row_no_axis_speed_can_hold_caps_the_axis_at_its_share_of_the_binding_
     room, sd_i = 0.01, 5.2
     e = room / sd_i  # c w = (e + e) / 2
     c3 = room * (1.0 - 5.0 / sd_i) / 2.6  # |qd_3| = 2.6 rad/s at sd = 5
-    cap = cls([-1e3] * 3, [1e3] * 3, [5.0] * 3, [50.0] * 3, DT)
+    # (a long T_s: the share itself, not the braking curve below it, test_the_axis_can_brake...)
+    cap = cls([-1e3] * 3, [1e3] * 3, [5.0] * 3, [50.0] * 3, DT, braking_time=100.0)
     J = np.zeros((6, 3))
     J[0, :2] = 1.0
     task = TaskTarget(gamma=np.array([1.0, 0, 0, 0, 0, 0]), sigma_dot=0.1, sigma_dot_ref=0.1)
@@ -62,7 +63,7 @@ def test_a_row_held_by_the_null_space_keeps_the_velocity_share_on_both_sides(see
     n = 7
     J = rng.normal(0.0, 1.0, (6, n))
     qd_max = rng.uniform(0.5, 3.0, n)
-    cap = AxisSpeedCap([-1e3] * n, [1e3] * n, qd_max, [20.0] * n, DT)
+    cap = AxisSpeedCap([-1e3] * n, [1e3] * n, qd_max, [20.0] * n, DT, braking_time=1e6)  # the share itself
     task = TaskTarget(gamma=np.eye(6)[int(rng.integers(6))], sigma_dot=0.1 * direction,
                       sigma_dot_ref=0.1 * direction)
     q = np.zeros(n)
@@ -88,3 +89,42 @@ def test_a_row_held_by_the_null_space_keeps_the_velocity_share_on_both_sides(see
     qd = h * result + room * k
     rounding = 1e-9 * (np.abs(h) * result + room * np.abs(k))  # the two terms cancel in a held joint
     assert np.all(np.abs(qd) <= AXIS_SPEED_SHARE * qd_max + rounding), (qd, AXIS_SPEED_SHARE * qd_max)
+
+
+def _braking_cap(cls, braking_time, room):
+    """Three joints, w = (0.5, 0.5, 0), a row the null space cannot touch (c = (0.1, 0.1, 0):
+    c w = 0.1, sd_i = room / 0.1); the axis brakes at a = min(0.8 * 1.25, 25 / 0.5) = 1 m/s^2."""
+    cap = cls([-1e3] * 3, [1e3] * 3, [5.0] * 3, [50.0] * 3, DT, braking_time=braking_time)
+    J = np.zeros((6, 3))
+    J[0, :2] = 1.0
+    task = TaskTarget(gamma=np.array([1.0, 0, 0, 0, 0, 0]), sigma_dot=0.1, sigma_dot_ref=0.1)
+    A = np.ascontiguousarray(DT * np.array([[0.1, 0.1, 0.0]]))
+    return cap.update(J, np.zeros(3), task, 1.25, A, np.array([room]))
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_the_axis_can_brake_as_fast_as_a_row_with_room_shrinks(backend):
+    """Campaign seed 10074 (TALOS arm): the share ROW_SHARE sd_i of a row the null space cannot
+    help falls at ROW_SHARE sd / T_s as the row's room shrinks (the room falls at (c w / T_s)
+    sd); the shoulder let the axis brake at 0.6 m/s^2 while that share fell at 0.94 m/s^2, and
+    the QP ran relaxed for 67 cycles. Above v* = a T_s / ROW_SHARE the cap is the braking curve
+    v^2 + 2 a dt v = v*^2 + 2 a T_s (sd_i - v* / ROW_SHARE). An axis that follows the cap and
+    brakes at most at a keeps below it and below the row's damper all the way in."""
+    cls = _cap_class(backend)
+    tb, a, cw = 0.2, 1.0, 0.1
+    v_star = a * tb / ROW_SHARE
+    room = 0.05  # sd_i = 0.5 m/s, the share 0.45 > v* = 0.222
+    reach = v_star ** 2 + 2.0 * a * tb * (room / cw - v_star / ROW_SHARE)
+    assert _braking_cap(cls, tb, room) == pytest.approx(math.sqrt((a * DT) ** 2 + reach) - a * DT, rel=1e-8)
+    assert _braking_cap(cls, tb, 0.01) == pytest.approx(ROW_SHARE * 0.01 / cw, rel=1e-8)  # below v*: the share
+    # closed loop down to ROW_ROOM (below it the row is one the motion must keep, _constrained_motion):
+    # the axis at the cap, braking at most at a, the room falling at (c w / T_s) sd
+    sd, steps = _braking_cap(cls, tb, room), 0
+    while room > ROW_ROOM:
+        room -= cw / tb * sd * DT
+        target = _braking_cap(cls, tb, room)
+        assert target >= sd - a * DT * (1.0 + 1e-9)  # reachable within the deceleration
+        sd = min(sd, target)
+        assert sd <= room / cw                        # the damper holds
+        steps += 1
+    assert steps > 100 and sd < 0.02

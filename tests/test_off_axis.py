@@ -244,3 +244,15 @@ END_SEEDS = {10107: "ur10", 10137: "panda", 10726: "xarm7"}
 @pytest.mark.parametrize("seed", sorted(END_SEEDS), ids=lambda s: f"{s}-{END_SEEDS[s]}")
 def test_a_segment_parallel_to_an_obstacle_keeps_the_tool_on_its_axis(seed):
     assert_on_axis_and_safe(campaign_metrics(seed, END_SEEDS), qp_failures=0)
+
+
+# 1000-run campaign (seed 10000) seeds whose axis could not brake as fast as the share of a row
+# with room fell (ROW_SHARE sd / T_s): 10074 TALOS arm, its shoulder (2 rad/s^2, 3.4 rad per m
+# of axis) let the axis brake at 0.6 m/s^2 while a row 4.4 cm away fell at 0.94 m/s^2 (before:
+# 101 off-axis cycles, 67 QP fallbacks); 10217 panda (46, 25) went to 0 with the same braking curve
+BRAKE_ROW_SEEDS = {10074: "talos_arm", 10217: "panda"}
+
+
+@pytest.mark.parametrize("seed", sorted(BRAKE_ROW_SEEDS), ids=lambda s: f"{s}-{BRAKE_ROW_SEEDS[s]}")
+def test_the_axis_brakes_as_fast_as_a_row_with_room_shrinks(seed):
+    assert_on_axis_and_safe(campaign_metrics(seed, BRAKE_ROW_SEEDS), qp_failures=0)
