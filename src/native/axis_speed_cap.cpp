@@ -23,8 +23,8 @@ template <class L> bool cholesky_ok(const L& llt) { return llt.info() == Eigen::
 }  // namespace
 
 AxisSpeedCap::AxisSpeedCap(int n_, const double* q_min_, const double* q_max_, const double* qd_max,
-                           const double* qdd_max, double dt_)
-    : n(n_), dt(dt_), llt_(n_) {
+                           const double* qdd_max, double dt_, double braking_time_)
+    : n(n_), dt(dt_), braking_time(braking_time_), llt_(n_) {
   q_min = Eigen::Map<const Eigen::VectorXd>(q_min_, n);
   q_max = Eigen::Map<const Eigen::VectorXd>(q_max_, n);
   qd_share_ = AXIS_SPEED_SHARE * Eigen::Map<const Eigen::VectorXd>(qd_max, n);
@@ -127,6 +127,14 @@ double AxisSpeedCap::row_holds(const Eigen::Map<const RowMat6X>& J, const Eigen:
   double cap = INF;
   const double sign = direction < 0.0 ? -1.0 : 1.0;
   const double w_norm = std::sqrt(w.squaredNorm());
+  // the deceleration the axis plans with (as in joint_cap), and the speed up to which it can
+  // follow a falling share (axis_speed_cap.py: _row_holds)
+  double brake = deceleration * BRAKING_SHARE, slowest = INF;
+  for (int j = 0; j < n; ++j) slowest = np_min(slowest, qdd_share_[j] / (std::fabs(w[j]) + 1e-300));
+  brake = py_min(brake, slowest);
+  const double tb = braking_time;
+  const double v_star = brake * tb / ROW_SHARE;
+  const double adt = brake * dt;
   for (int r = 0; r < rows; ++r) {
     const double room = rows_room[r];
     if (!(room >= ROW_ROOM)) continue;
@@ -135,7 +143,12 @@ double AxisSpeedCap::row_holds(const Eigen::Map<const RowMat6X>& J, const Eigen:
     const double approach = aw * sign;
     const double scale = std::sqrt(a.squaredNorm()) + 1e-300;
     if (!(approach > 1e-9 * scale * w_norm)) continue;
-    double bound = ROW_SHARE * room * dt / approach;   // sd <= share room dt / (A w)
+    const double binding = room * dt / approach;   // sd_i
+    double bound = ROW_SHARE * binding;              // sd <= share room dt / (A w)
+    if (bound > v_star) {   // the braking curve that meets the falling share at v*
+      const double reach = v_star * v_star + 2.0 * brake * tb * (binding - v_star / ROW_SHARE);
+      bound = py_min(bound, std::sqrt(adt * adt + reach) - adt);
+    }
     if (!(bound < limit)) continue;
     // N a^T = a^T - J^T (J J^T)^-1 J a^T
     ja6_.noalias() = J * a;
@@ -145,17 +158,22 @@ double AxisSpeedCap::row_holds(const Eigen::Map<const RowMat6X>& J, const Eigen:
     const double na = k_row_.dot(a);   // a N a^T = |N a^T|^2
     if (na > ROW_HOLDABLE * scale * scale) {
       k_row_ *= dt / na;   // kappa = N c^T / (c N c^T): c kappa = 1, J kappa = 0
-      double speed = INF;
+      // joint j allows sd in [(-share_j - s_j room k_j) / |h_j|, (share_j - s_j room k_j) / |h_j|],
+      // s_j = copysign(1, h_j) (+0 counts as positive): the smallest upper end is the hold's
+      // speed, and a hold below the largest lower end is none (axis_speed_cap.py: _row_holds)
+      double speed = INF, floor = -INF;
       for (int j = 0; j < n; ++j) {
         const double hj = w[j] * sign - k_row_[j] * (approach / dt);   // h = sign w - (c w sign) kappa
         h_row_[j] = hj;
-        const double sgn = hj > 0.0 ? 1.0 : (hj < 0.0 ? -1.0 : (std::isnan(hj) ? hj : 0.0));
-        speed = np_min(speed, (qd_share_[j] - sgn * room * k_row_[j]) / (std::fabs(hj) + 1e-300));
+        const double absh = std::fabs(hj) + 1e-300;
+        const double side = std::copysign(1.0, hj) * k_row_[j] * room;   // s_j room k_j
+        speed = np_min(speed, (qd_share_[j] - side) / absh);
+        floor = np_max(floor, (-qd_share_[j] - side) / absh);
       }
       if (speed > 0.0) {
         for (int j = 0; j < n; ++j) h_row_[j] = (h_row_[j] + (room / speed) * k_row_[j]) * sign;
         const double held = py_min(speed, joint_cap(h_row_, q, direction, deceleration));
-        if (held > bound) bound = held;   // Python's max(bound, held)
+        if (held >= floor && held > bound) bound = held;   // Python's max(bound, held)
       }
     }
     cap = py_min(cap, bound);

@@ -41,7 +41,7 @@ class SafetyConstraints {
   VecI link, obstacle, vertex, end;
 
  private:
-  void damper_rows(int P, const double* qd);
+  int damper_rows(int P, const double* qd);   // the rows written: witnesses, then near segment ends
   int select_pairs();
   int vertex_rows(int P, const double* qd);
   void fill_segments();
@@ -62,6 +62,7 @@ class SafetyConstraints {
   RowMat3 points_, normals_;
   Eigen::VectorXd heights_;
   std::vector<int> row_body_;
+  std::vector<int> row_end_;   // the capsule damper rows' segment end (-1: the witness)
   Eigen::VectorXd c_, cdot_;
 };
 

@@ -63,10 +63,13 @@ class AxisSpeedCap:
         q_min, q_max [rad]: the position limits the joints must stop before (+-inf: none).
         qd_max [rad/s], qdd_max [rad/s^2]: the joints' velocity and acceleration limits.
         dt [s]: the control period (the obstacle rows act on qd_{k+1} = qd_k + dt u).
+        braking_time [s]: T_s of the obstacle rows (19) (``SafetyConfig.braking_time``): a
+            row's room falls at (its approach per unit speed / T_s) times the axis speed.
     """
 
-    def __init__(self, q_min, q_max, qd_max, qdd_max, dt: float = 0.004):
+    def __init__(self, q_min, q_max, qd_max, qdd_max, dt: float = 0.004, braking_time: float = 0.2):
         self.dt = float(dt)
+        self.braking_time = float(braking_time)
         self.q_min = np.asarray(q_min, dtype=float)
         self.q_max = np.asarray(q_max, dtype=float)
         qd_max = np.asarray(qd_max, dtype=float)
@@ -93,6 +96,10 @@ class AxisSpeedCap:
         self._w_held = np.zeros(n)
         self._k_row = np.zeros(n)
         self._h_row = np.zeros(n)
+        self._absh_row = np.zeros(n)
+        self._side_row = np.zeros(n)
+        self._end_row = np.zeros(n)
+        self._ja_row = np.zeros(6)
         self._has_held = False
 
     def reset(self) -> None:
@@ -210,12 +217,44 @@ class AxisSpeedCap:
         (``|h_j sd + room k_j| <= share_j``) and its joint cap, and at least ``ROW_SHARE`` of
         sd_i (the axis itself slows before the row binds when the null space cannot help:
         a witness point jumping raised a row's c w by 16 % in one cycle, campaign seed 10957
-        ur5). Only rows whose ``ROW_SHARE sd_i`` is below ``limit`` are looked at."""
+        ur5). Only rows whose ``ROW_SHARE sd_i`` is below ``limit`` are looked at.
+
+        That share falls with the row's room: the row is T_s times the point's approach
+        (``c = T_s n . J_p``), so the room falls at ``(c w / T_s) sd``, sd_i at ``sd / T_s`` and
+        the share at ``ROW_SHARE sd / T_s`` [m/s^2], faster than the axis can brake once
+        ``ROW_SHARE sd > a T_s`` (a: the deceleration the cap
+        plans its joints' stops with, :meth:`_joint_cap`). Above ``v* = a T_s / ROW_SHARE``
+        the bound is the braking curve that meets it there: ``v^2 + 2 a dt v = v*^2 + 2 a T_s
+        (sd_i - v* / ROW_SHARE)`` (constant deceleration a over the axis travel T_s sd_i the
+        room allows, one step of travel before the cap acts). The TALOS arm's shoulder (2
+        rad/s^2, 3.4 rad per m of axis) let the axis brake at 0.6 m/s^2 while the share of a
+        row 4.4 cm away fell at 0.94 m/s^2: 67 relaxed cycles (campaign seed 10074).
+
+        The share holds on both sides: joint j allows ``sd`` in ``[(-share_j - s_j room k_j) /
+        |h_j|, (share_j - s_j room k_j) / |h_j|]`` (s_j = +-1, the sign of h_j; +0 counts as
+        positive, so a joint with h_j = 0 allows every sd or none). The hold's speed is the
+        smallest upper end, capped by its joint cap; a row whose hold at that speed is below
+        some joint's lower end (the null space's room k_j itself exceeds the share against h_j:
+        no sd holds the row) is not held, and its cap stays ``ROW_SHARE sd_i``."""
         cap = math.inf
         sign = -1.0 if direction < 0.0 else 1.0
         w_norm = math.sqrt(float(w @ w))
+        # the deceleration the axis plans with (as in _joint_cap), and the speed up to which
+        # it can follow a falling share
+        absw = self._absw
+        np.abs(w, out=absw)
+        absw += 1e-300
+        np.divide(self._qdd_share, absw, out=self._decel)
+        brake = min(deceleration * BRAKING_SHARE, float(self._decel.min()))
+        tb = self.braking_time
+        v_star = brake * tb / ROW_SHARE
+        adt = brake * self.dt
         k = self._k_row
         h = self._h_row
+        absh = self._absh_row
+        side = self._side_row
+        ja = self._ja_row
+        end = self._end_row
         for i in range(rows_A.shape[0]):
             room = float(rows_room[i])
             if not room >= ROW_ROOM:
@@ -225,24 +264,43 @@ class AxisSpeedCap:
             scale = math.sqrt(float(a @ a)) + 1e-300
             if not approach > 1e-9 * scale * w_norm:
                 continue
-            bound = ROW_SHARE * room * self.dt / approach  # sd <= share room dt / (A w)
+            binding = room * self.dt / approach  # sd_i
+            bound = ROW_SHARE * binding  # sd <= share room dt / (A w)
+            if bound > v_star:  # the braking curve that meets the falling share at v*
+                reach = v_star * v_star + 2.0 * brake * tb * (binding - v_star / ROW_SHARE)
+                bound = min(bound, math.sqrt(adt * adt + reach) - adt)
             if not bound < limit:
                 continue
             # N a^T = a^T - J^T (J J^T)^-1 J a^T
-            _, y, info = _dposv(self._JJt, J @ a)
+            np.dot(J, a, out=ja)
+            _, y, info = _dposv(self._JJt, ja)
             np.dot(J.T, y, out=k)
             np.subtract(a, k, out=k)
             na = float(k @ a)  # a N a^T = |N a^T|^2
             if info == 0 and na > ROW_HOLDABLE * scale * scale:
                 k *= self.dt / na  # kappa = N c^T / (c N c^T): c kappa = 1, J kappa = 0
                 np.multiply(k, approach / self.dt, out=h)
-                np.subtract(w * sign, h, out=h)  # h = sign w - (c w sign) kappa
-                absh = np.abs(h) + 1e-300
-                speed = float(np.min((self._qd_share - np.sign(h) * room * k) / absh))
+                np.multiply(w, sign, out=absh)
+                np.subtract(absh, h, out=h)  # h = sign w - (c w sign) kappa
+                np.abs(h, out=absh)
+                absh += 1e-300
+                np.copysign(1.0, h, out=side)
+                side *= k
+                side *= room  # s_j room k_j
+                np.subtract(self._qd_share, side, out=end)
+                end /= absh
+                speed = float(end.min())  # the smallest upper end
+                np.negative(self._qd_share, out=end)
+                end -= side
+                end /= absh
+                floor = float(end.max())  # the largest lower end
                 if speed > 0.0:
-                    h += (room / speed) * k
+                    np.multiply(k, room / speed, out=side)
+                    h += side
                     h *= sign  # the joint motion per unit sd at that speed
-                    bound = max(bound, min(speed, self._joint_cap(h, q, direction, deceleration)))
+                    held = min(speed, self._joint_cap(h, q, direction, deceleration))
+                    if held >= floor:
+                        bound = max(bound, held)
             cap = min(cap, bound)
         return cap
 
