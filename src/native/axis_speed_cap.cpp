@@ -1,4 +1,5 @@
 #include "axis_speed_cap.hpp"
+#include "python_rules.hpp"
 
 #include <cmath>
 #include <limits>
@@ -7,17 +8,12 @@ namespace leadthrough {
 
 namespace {
 constexpr double INF = std::numeric_limits<double>::infinity();
-// numpy's maximum and minimum: a NaN in either argument gives NaN
-inline double np_max(double a, double b) { return std::isnan(a) || std::isnan(b) ? std::nan("") : (a >= b ? a : b); }
-inline double np_min(double a, double b) { return std::isnan(a) || std::isnan(b) ? std::nan("") : (a <= b ? a : b); }
 // ndarray.min(): NaN if any entry is NaN
 inline double np_min_of(const Eigen::VectorXd& v) {
   double m = INF;
   for (Eigen::Index i = 0; i < v.size(); ++i) m = np_min(m, v[i]);
   return m;
 }
-// Python's min(a, b)
-inline double py_min(double a, double b) { return b < a ? b : a; }
 // dposv (OpenBLAS's potrf, as scipy calls it) fails on a pivot <= 0 and lets a NaN through, as Eigen's LLT
 template <class L> bool cholesky_ok(const L& llt) { return llt.info() == Eigen::Success; }
 }  // namespace

@@ -1,6 +1,7 @@
 // The controller cycle in one call (controller.hpp); every method names the controller.py
 // method it mirrors, in that module's order.
 #include "controller.hpp"
+#include "python_rules.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -16,9 +17,6 @@ double numpy_square(double x) {
   return std::pow(x, two);
 }
 double norm3(const double* x) { return std::sqrt(x[0] * x[0] + x[1] * x[1] + x[2] * x[2]); }
-// Python's max(a, b) and min(a, b): the first argument unless the second is strictly better
-double py_max(double a, double b) { return b > a ? b : a; }
-double py_min(double a, double b) { return b < a ? b : a; }
 double seconds(std::chrono::steady_clock::duration d) { return std::chrono::duration<double>(d).count(); }
 
 // command.py, overall_status

@@ -1,15 +1,10 @@
 #include "joint_bounds.hpp"
+#include "python_rules.hpp"
 
 #include <cmath>
 #include <limits>
 
 namespace leadthrough {
-
-namespace {
-// numpy's maximum and minimum: a NaN in either argument gives NaN
-inline double np_max(double a, double b) { return std::isnan(a) || std::isnan(b) ? std::nan("") : (a >= b ? a : b); }
-inline double np_min(double a, double b) { return std::isnan(a) || std::isnan(b) ? std::nan("") : (a <= b ? a : b); }
-}  // namespace
 
 JointAccelerationBounds::JointAccelerationBounds(int n_, const double* q_min, const double* q_max,
                                                  const double* qd_max_, const double* qdd_max_, double dt_,

@@ -4,14 +4,12 @@
 #include <utility>
 
 #include "motion_qps.hpp"
+#include "python_rules.hpp"
 
 namespace leadthrough {
 
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
-// Python's max(a, b) and min(a, b) (the first argument unless the second compares better)
-inline double py_max(double a, double b) { return b > a ? b : a; }
-inline double py_min(double a, double b) { return b < a ? b : a; }
 }  // namespace
 
 MotionQP::MotionQP(int n_, double dt_, const MotionQPConfig& config_, int max_obstacle_rows_)
