@@ -259,7 +259,8 @@ def test_a_link_welded_to_the_base_may_carry_any_inertia(tmp_path):
     assert model.n == 2 and mj.nv == 2
     moving = mj.body_weldid != 0
     assert float(mj.body_mass[moving].sum()) == pytest.approx(0.5 + 0.5, abs=1e-12)
-    assert float(mj.body_mass[~moving].sum()) == 0.0  # the base and the antenna act on nothing
+    # the antenna's inertia acts on nothing and MuJoCo refuses it: left out; the base keeps its own
+    assert float(mj.body_mass[mj.body("antenna").id]) == 0.0 and float(mj.body_mass[mj.body("base").id]) == 2.0
     path.write_text(_with_antenna(_two_link_urdf(_L2, welded=_NOT_PHYSICAL)))
     with pytest.raises(RobotModelError, match=r"^link 'tool' of a.urdf has an inertia tensor with principal moments"):
         robot_from_urdf(path, tcp="tool")

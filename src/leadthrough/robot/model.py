@@ -57,6 +57,27 @@ def _inertia_tensor(el) -> np.ndarray:
     return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
 
 
+def inertia_moments_physical(tensor: np.ndarray) -> bool:
+    """Principal moments >= 0 that satisfy A + B >= C (a rigid body), to rounding."""
+    moments = np.linalg.eigvalsh(tensor)
+    scale = float(np.max(np.abs(moments)))
+    return not (moments[0] < -1e-9 * scale or moments[0] + moments[1] < moments[2] - 1e-6 * scale)
+
+
+def inertial_physical(inertial) -> bool:
+    """A URDF <inertial> element MuJoCo and Pinocchio can take: a finite mass >= 0 and a
+    physical inertia tensor (numbers that do not parse are not)."""
+    mass_el, inertia_el = inertial.find("mass"), inertial.find("inertia")
+    try:
+        mass = float(mass_el.get("value")) if mass_el is not None else 0.0
+        tensor = np.zeros((3, 3)) if inertia_el is None else _inertia_tensor(inertia_el)
+    except (TypeError, ValueError):
+        return False
+    if not np.isfinite(mass) or mass < 0.0 or not np.all(np.isfinite(tensor)):
+        return False
+    return not tensor.any() or inertia_moments_physical(tensor)
+
+
 class _SharedCache:
     """A value built on first use and shared by copies of its owner (``copy.deepcopy`` of a
     model keeps its geometry: coal's containers cannot be copied, and need not be)."""
@@ -196,9 +217,8 @@ class RobotModel:
                                       "must be finite and >= 0")
             if not tensor.any():
                 continue  # a point mass (or nothing): checked with the body it belongs to
-            moments = np.linalg.eigvalsh(tensor)
-            scale = float(np.max(np.abs(moments)))
-            if moments[0] < -1e-9 * scale or moments[0] + moments[1] < moments[2] - 1e-6 * scale:
+            if not inertia_moments_physical(tensor):
+                moments = np.linalg.eigvalsh(tensor)
                 raise RobotModelError(
                     f"link {name!r} of {self.urdf_path.name} has an inertia tensor with principal moments "
                     f"{', '.join(f'{v:.4g}' for v in moments)} kg m^2: they must be >= 0 and satisfy "

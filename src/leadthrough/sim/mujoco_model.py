@@ -2,8 +2,8 @@
 
 MuJoCo cannot follow ``package://`` paths, cannot read ``.dae`` meshes and fuses fixed links,
 so :func:`urdf_for_mujoco` rewrites a copy: mesh paths made absolute, visual elements dropped
-(the simulator needs collision geometry only), locked joints made fixed, the inertia of links
-welded to the world dropped (it acts on nothing, and MuJoCo refuses a non-physical one), and the
+(the simulator needs collision geometry only), locked joints made fixed, a non-physical
+inertia of a link welded to the world dropped (it acts on nothing, and MuJoCo refuses it), and the
 ``<mujoco><compiler fusestatic="false"/></mujoco>`` hint added. :func:`build_mujoco` compiles
 it with one joint actuator per joint (the servo's torque) and the obstacles as geoms, so
 contacts are counted by the physics, not by the controller's own geometry.
@@ -18,7 +18,7 @@ import mujoco
 import numpy as np
 
 from ..errors import RobotModelError
-from ..robot.model import RobotModel
+from ..robot.model import RobotModel, inertial_physical
 from ..robot.urdf_tree import joint_tree, static_links
 from .meshes import mesh_to_obj
 
@@ -72,9 +72,10 @@ def urdf_for_mujoco(urdf_text: str, locked_joints: tuple[str, ...], mesh_convert
     for link in root.iter("link"):
         for visual in list(link.findall("visual")):
             link.remove(visual)
-        if link.get("name") in static:  # welded to the world: its inertia acts on nothing
+        if link.get("name") in static:  # welded to the world: a bad inertia acts on nothing
             for inertial in list(link.findall("inertial")):
-                link.remove(inertial)
+                if not inertial_physical(inertial):
+                    link.remove(inertial)
     for joint in root.iter("joint"):
         if joint.get("name") in locked_joints:
             joint.set("type", "fixed")
