@@ -331,13 +331,17 @@ for id, obstacles, pattern in [
     ("point-far", [{"point": [0.0, 0.0, 1e9]}], r"obstacles\[0\].point = .*every coordinate must be in \[-5, 5\] m"),
     ("point-string", [{"point": ["0.6", 0, 0]}], r"obstacles\[0\].point = .*must be a list of numbers"),
     ("start-overlap", [{"box": {"center": [0.3, 0.0, 0.5], "size": [0.2, 0.2, 0.2]}}],
-     r"obstacles\[0\] = .*overlaps link panda_link\d's capsule by \d+.\d mm at the start pose"),
-    ("start-overlaps-capsule", [{"box": {"center": [0.5135, 0.0, 0.4028], "size": [0.05, 0.05, 0.05]}}],
-     r"obstacles\[0\] = .*overlaps link panda_hand's capsule by 29.\d mm at the start pose"),
+     r"obstacles\[0\] = .*overlaps link panda_link\d's convex geometry by \d+.\d mm at the start pose"),
+    ("start-overlaps-convex", [{"box": {"center": [0.48, 0.0, 0.4028], "size": [0.05, 0.05, 0.05]}}],
+     r"obstacles\[0\] = .*overlaps link panda_hand's convex geometry by 17.\d mm at the start pose"),
     ("around-the-base", [{"box": {"center": [-0.12, 0.0, 0.03], "size": [0.06, 0.06, 0.06]}}],
      r"obstacles\[0\] = .*overlaps the robot's fixed base \(panda_link0\) by \d+.\d mm"),
 ]:
     run_case(f"obstacles-{id}", pattern, obstacles=obstacles)
+run_case("obstacles-start-overlaps-capsule",  # the capsules enclose the convex geometry: they overlap first
+         r"obstacles\[0\] = .*overlaps link panda_hand's capsule by 29.\d mm at the start pose",
+         obstacles=[{"box": {"center": [0.5135, 0.0, 0.4028], "size": [0.05, 0.05, 0.05]}}],
+         controller={"link_geometry": "capsules"})
 
 # [[operator]]
 for id, segments, pattern in [

@@ -9,6 +9,7 @@ import pytest
 
 from cli_harness import assert_one_line, run_inprocess
 from leadthrough.apps.run import write_run
+from leadthrough.errors import ConfigError
 from leadthrough.io.output_dir import MANIFEST, write_manifest
 from leadthrough.scenario.runner import run_scenario
 from leadthrough.scenario.schema import scenario_from_dict
@@ -167,10 +168,35 @@ def test_a_mujoco_error_in_a_period_fails_the_run_in_one_line(plant, tmp_path, c
 
 def test_capsules_inside_the_clearance_at_the_start_are_reported_not_refused(panda):
     """The contract's example starts with panda_link5's capsule 12 mm from its pillar while
-    the arm itself is 72 mm away: allowed, and noted."""
-    data = dict(SHORT, obstacles=[{"box": {"center": [0.45, 0.25, 0.3], "size": [0.1, 0.1, 0.6]}}])
+    the arm itself is 72 mm away: allowed, and noted (capsules); with the convex geometry
+    (the default: the arm's own hulls) nothing is inside the clearance, so no note."""
+    pillar = [{"box": {"center": [0.45, 0.25, 0.3], "size": [0.1, 0.1, 0.6]}}]
+    data = dict(SHORT, obstacles=pillar, controller=dict(SHORT["controller"], link_geometry="capsules"))
     result = run_scenario(scenario_from_dict(data), model=panda)
     assert result.metrics["status"] == "ok"
     assert len(result.notes) == 1 and result.metrics["notes"] == result.notes
     assert result.notes[0].startswith("obstacles[0] is 12.4 mm from link panda_link5's capsule at the start pose")
     assert np.isfinite(result.metrics["min_obstacle_distance"])
+    convex = run_scenario(scenario_from_dict(dict(SHORT, obstacles=pillar)), model=panda)
+    assert convex.metrics["status"] == "ok" and convex.notes == [] and convex.metrics["notes"] == []
+    assert convex.metrics["model_min_obstacle_distance"] > 0.05
+
+
+def test_the_start_pose_check_measures_the_controllers_geometry(panda):
+    """Without a simulated robot the controller's own bodies are checked: the pillar is
+    12.4 mm from panda_link5's capsule and farther from its convex geometry (72 mm from the
+    arm), so a clearance between the two notes the one and not the other; an overlap of the
+    convex geometry is refused."""
+    from leadthrough.motion.obstacles import BoxObstacle
+    from leadthrough.scenario.start_pose import check_start_pose
+
+    q0 = panda.home
+    pillar = (BoxObstacle([0.45, 0.25, 0.3], [0.1, 0.1, 0.6]),)
+    capsule = check_start_pose(panda, q0, pillar, 0.05, geometry="capsules")
+    assert len(capsule) == 1 and "panda_link5's capsule" in capsule[0]
+    assert check_start_pose(panda, q0, pillar, 0.05, geometry="convex") == []
+    convex = check_start_pose(panda, q0, pillar, 0.1, geometry="convex")
+    assert len(convex) == 1 and "convex geometry at the start pose" in convex[0]
+    with pytest.raises(ConfigError, match=r"overlaps link panda_hand's convex geometry by 17.\d mm"):
+        check_start_pose(panda, q0, (BoxObstacle([0.48, 0.0, 0.4028], [0.05, 0.05, 0.05]),), 0.05,
+                         geometry="convex")

@@ -500,7 +500,24 @@ def test_vertex_rows_need_capsules(panda, obstacles):
     from leadthrough.motion import SafetyConfig
 
     assert SafetyConfig(obstacle_rows="vertex").geometry == "capsules"
-    assert SafetyConfig().geometry == "capsules"  # convex is opt-in (docs/decisions.md)
+    assert SafetyConfig().geometry == "convex"  # the default (docs/decisions.md)
+    assert SafetyConfig(link_geometry="capsules").geometry == "capsules"
     assert SafetyConfig(link_geometry="convex").geometry == "convex"
-    with pytest.raises(ConfigError, match="vertex"):
+    with pytest.raises(ConfigError, match=r'^safety.obstacle_rows = \'vertex\': "vertex" needs link_geometry = '
+                       r'"capsules" \(a segment per link\)$'):
         SafetyConfig(obstacle_rows="vertex", link_geometry="convex")
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_the_stage_builds_the_configs_geometry(panda, obstacles, backend):
+    """The stage's rows get the config's geometry: convex by default, capsules for vertex rows
+    (with link_geometry unset: no error) and when asked for."""
+    from leadthrough.motion import MotionStage, SafetyConfig
+
+    for safety, geometry, formulation in [(SafetyConfig(), "convex", "damper"),
+                                          (SafetyConfig(obstacle_rows="vertex"), "capsules", "vertex"),
+                                          (SafetyConfig(link_geometry="capsules"), "capsules", "damper")]:
+        stage = MotionStage(panda, DT, safety=safety, obstacles=obstacles, backend=backend)
+        assert (stage.safety.geometry, stage.safety.formulation) == (geometry, formulation)
+        bodies = len(panda.convex_bodies) if geometry == "convex" else len(panda.capsules)
+        assert stage.safety.k == bodies

@@ -96,9 +96,10 @@ class SafetyConfig:
             :func:`leadthrough.motion.safety_rows.default_activation_distance`).
         link_geometry: "convex" (the links' convex collision geometry, the plant's own) or
             "capsules" (one enclosing capsule per link; conservative); None (default):
-            "capsules". Convex is opt-in for now: with it, an arm released beside an obstacle
-            keeps drifting in its null space at rest (joints 1 and 3 of the Panda at up to
-            0.2 rad/s for seconds, docs/decisions.md). :attr:`geometry` is the one in use.
+            "convex" for "damper" rows, "capsules" for "vertex" rows (they need a segment per
+            link; docs/decisions.md, "Convex link geometry the default"). :attr:`geometry` is
+            the one in use, and every layer below (the stage's rows, the replay's path check
+            and statistics, the start-pose check) is given it.
     """
 
     clearance: float = 0.05
@@ -121,10 +122,11 @@ class SafetyConfig:
 
     @property
     def geometry(self) -> str:
-        """The links' geometry in use: ``link_geometry``, or its default for the rows."""
+        """The links' geometry in use: ``link_geometry``, or its default for the rows
+        ("convex"; "capsules" with ``obstacle_rows = "vertex"``)."""
         if self.link_geometry is not None:
             return self.link_geometry
-        return "capsules"
+        return "capsules" if self.obstacle_rows == "vertex" else "convex"
 
     def check_rate(self, dt: float) -> None:
         """The activation distance must exceed what the rows keep at the period dt [s]."""

@@ -123,15 +123,21 @@ class DistanceQuery:
             computed (default +inf: every pair is computed).
         gjk_tolerance: coal's GJK and EPA tolerance [m].
         witnesses: False: distances only (``link_point``, ``normal``, ``s`` are not filled).
-        geometry: ``"capsules"`` (default here) or ``"convex"`` (see the module).
+        geometry: ``"capsules"`` (default here) or ``"convex"`` (see the module). The
+            controller's default is ``"convex"`` (:attr:`leadthrough.motion.SafetyConfig.geometry`):
+            every query measuring the controller's own links is given that geometry (the
+            safety rows, the replay's path check and statistics, the start-pose check); the
+            "capsules" default here is for the callers that want the capsules themselves
+            (the formulation benches, tests of the capsule rows).
 
     ``k`` is the number of bodies (capsules: one per link), ``body_link[i]`` the link of body
     ``i`` and ``body_joint[i]`` the Pinocchio joint that moves it.
 
-    Two entry points fill the same :class:`PairDistances`:
-    :meth:`compute` from capsule segment end points (k, 2, 3) (capsules only), and
+    Three entry points fill the same :class:`PairDistances`:
+    :meth:`compute` from capsule segment end points (k, 2, 3) (capsules only),
     :meth:`compute_from_kinematics` from a Pinocchio ``Data`` whose joint placements are up to
-    date (the control loop: no Python work per link).
+    date (the control loop: no Python work per link), and :meth:`compute_at` from joint
+    coordinates (either geometry; checks and statistics, not the cycle).
     """
 
     def __init__(self, model, obstacles: Sequence[Obstacle], activation_distance: float = math.inf,
@@ -190,6 +196,7 @@ class DistanceQuery:
         self._local = np.zeros((k, m, 3))
         self.out._sq = np.zeros((k, m))
         self.out._link_bound = self._link_bound
+        self._data = None  # compute_at's Pinocchio data (convex), made on first use
 
     # -- set-up ---------------------------------------------------------------------------------
     def _set_threshold(self) -> None:
@@ -264,6 +271,17 @@ class DistanceQuery:
         (``data.oMi`` up to date, e.g. after ``pin.computeJointJacobians``)."""
         pin.updateGeometryPlacements(self.model.pin_model, data, self.geometry_model, self.geometry_data)
         return self._evaluate()
+
+    def compute_at(self, q: np.ndarray) -> PairDistances:
+        """Distances at joint coordinates ``q`` [rad] in either geometry (capsules: from the
+        model's segment end points; convex: forward kinematics in the query's own Pinocchio
+        data, made on first use). For checks and statistics, not the cycle."""
+        if self.geometry == "capsules":
+            return self.compute(self.model.capsule_segments(q))
+        if self._data is None:
+            self._data = self.model.new_data()
+        pin.forwardKinematics(self.model.pin_model, self._data, self.model.configuration(np.asarray(q, dtype=float)))
+        return self.compute_from_kinematics(self._data)
 
     def _evaluate(self) -> PairDistances:
         out = self.out

@@ -158,7 +158,8 @@ def build_session(scenario: Scenario, *, model: RobotModel | None = None, fricti
     cfg = scenario.controller
     robot = SimRobot(model, pcfg, rate_hz=cfg.rate_hz, obstacles=scenario.obstacles,
                      hand=ScriptedOperator(scenario.operator), faults=scenario.faults, q0=q0)
-    notes = check_start_pose(model, q0, scenario.obstacles, cfg.safety.clearance, robot)
+    notes = check_start_pose(model, q0, scenario.obstacles, cfg.safety.clearance, robot,
+                             geometry=cfg.safety.geometry)
     identified_from = parameters_from
     if friction is None:
         if scenario.friction_dir is not None:  # identified earlier (leadthrough identify --scenario)

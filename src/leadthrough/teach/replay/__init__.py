@@ -88,7 +88,7 @@ class Replayer:
             robot.q0 = np.array(q0, dtype=float)
         player = TrajectoryPlayer(model, moves, self.dt, rc, cfg.supervisor)
         stats = ReplayStats(model, player, cfg.motion.v_max, cfg.motion.w_max, cfg.safety.clearance,
-                            setup.obstacles)
+                            setup.obstacles, geometry=cfg.safety.geometry)
         budget = sum(m.cycles + 2 + int(math.ceil(rc.settle_max / self.dt)) for m in moves) + 1
         watchers = [stats] + ([_ProgressBar(budget, program.name)] if progress else []) + list(observers)
         loop = ControlLoop(robot, player, clock or SimulatedClock(), watchers)

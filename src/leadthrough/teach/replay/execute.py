@@ -183,10 +183,11 @@ class ReplayStats(LoopObserver):
     and each move's pose error when it ended."""
 
     def __init__(self, model: RobotModel, player: TrajectoryPlayer, v_max: float, w_max: float,
-                 clearance: float, obstacles=()):
+                 clearance: float, obstacles=(), *, geometry: str):
         self.model, self.player = model, player
-        # the controller's own link geometry at the true joints, beside the plant's meshes
-        self._query = DistanceQuery(model, obstacles, witnesses=False) if obstacles else None
+        # the controller's own link geometry (``geometry``: its SafetyConfig.geometry) at the
+        # true joints, beside the plant's meshes
+        self._query = DistanceQuery(model, obstacles, witnesses=False, geometry=geometry) if obstacles else None
         self.model_min_distance = math.inf
         self.v_max, self.w_max, self.clearance = v_max, w_max, clearance
         self.speed = self.angular = 0.0
@@ -216,7 +217,7 @@ class ReplayStats(LoopObserver):
         self.joint_velocity += bool(np.any(np.abs(qd) > m.qd_max))
         if self._query is not None:
             self.model_min_distance = min(self.model_min_distance,
-                                          float(self._query.compute(m.capsule_segments(q)).distance.min()))
+                                          float(self._query.compute_at(q).distance.min()))
         distance = truth.min_distance
         if math.isfinite(distance):
             self.min_distance = min(self.min_distance, distance)
