@@ -397,15 +397,21 @@ def assert_cycles_agree(py, nat, dt: float) -> None:
     assert_results_agree(py, (others,) + tuple(nat[1:]), dt)
 
 
-@pytest.mark.parametrize("seed,duration", [(1516, 3.6), (1576, 4.8)])
-def test_resynchronised_cycles_agree(seed, duration):
+# 1576 was chosen on capsules (the default then); on the convex geometry (now the default) its
+# arm takes another path and every resynchronised cycle stays within the flat tolerances, so it
+# is pinned to capsules to keep testing the ill-conditioned stretch; 1516 still has one on convex
+@pytest.mark.parametrize("seed,duration,geometry", [(1516, 3.6, None), (1576, 4.8, "capsules")])
+def test_resynchronised_cycles_agree(seed, duration, geometry):
     """Two campaign runs whose free-running replays leave 1e-9 (docs/decisions.md, "Where the
     tolerance does not hold"), cut after their ill-conditioned stretch: resynchronised before
     every cycle, the native cycle agrees with the Python one within cycle_tolerance, and the
     flat tolerances (1e-9 on qd_ref, 1e-9 / dt on u) fail only where the cap's condition
-    number exceeds 1e6 (and do fail there: the seeds still test what they were chosen for)."""
+    number exceeds 1e6 (and do fail there: the seeds still test what they were chosen for).
+    ``geometry``: the link geometry (None: the default, convex)."""
     from leadthrough.apps.campaign import random_scenario
     data = random_scenario(seed)
+    if geometry is not None:
+        data["controller"]["link_geometry"] = geometry
     data["duration"] = duration
     data["operator"] = [dict(s, to=min(s["to"], duration)) for s in data["operator"] if s["from"] < duration]
     scenario = scenario_from_dict(data)
