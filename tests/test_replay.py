@@ -86,25 +86,38 @@ def test_replay_bundled_teach_program(taught, tmp_path):
 
 def test_colliding_program_is_refused_naming_the_waypoint(taught, tmp_path):
     """left -> right directly swings the arm through the pillar: a joint move is refused with
-    the distance, and so is a straight move (its path comes too close even without the rows)."""
+    the distance on either link geometry. A straight move passes in front of the pillar: its
+    path is refused with the capsules (they come within 38 mm) and planned with the convex
+    bodies (the default: they stay ~83 mm away, the capsules' ~45 mm of extra size)."""
     scenario, _, _, path = taught
     program = Program.load(path)
     left, right = program.waypoints[0], program.waypoints[3]
-    replayer = Replayer(replay_setup_from_scenario(scenario))
-    for motion, speed in (("joint", 0.2), ("linear", 0.1)):
-        bad = dataclasses.replace(program, waypoints=(left, dataclasses.replace(right, motion=motion, speed=speed)))
-        with pytest.raises(ReplayRefused) as info:
-            replayer.plan(bad)
-        error = info.value
-        assert error.index == 1 and error.waypoint.name == "right"
-        assert error.details["distance"] < scenario.controller.safety.clearance
-        assert "'right'" in str(error) and "waypoints[1]" in str(error) and "clearance" in str(error)
-        assert "\n" not in str(error)
-        if motion == "joint":  # the message docs/programs.md shows, verbatim
-            docs = (TEACH.parents[1] / "docs" / "programs.md").read_text().splitlines()
-            assert str(error) in [line for line in docs if line.startswith("replay refused")]
-    # the CLI refuses it too (exit via LeadThroughError) and says so in replay.json
-    bad_path = dataclasses.replace(program, waypoints=(left, right)).save(tmp_path / "bad.toml")
+    clearance = scenario.controller.safety.clearance
+    for geometry in ("convex", "capsules"):
+        safety = dataclasses.replace(scenario.controller.safety, link_geometry=geometry)
+        setup = replay_setup_from_scenario(dataclasses.replace(
+            scenario, controller=dataclasses.replace(scenario.controller, safety=safety)))
+        replayer = Replayer(setup)
+        for motion, speed in (("joint", 0.2), ("linear", 0.1)):
+            bad = dataclasses.replace(program, waypoints=(left, dataclasses.replace(right, motion=motion, speed=speed)))
+            if geometry == "convex" and motion == "linear":
+                moves = replayer.plan(bad)
+                assert moves[-1].waypoint.name == "right" and moves[-1].check.min_distance > clearance + 0.02
+                continue
+            with pytest.raises(ReplayRefused) as info:
+                replayer.plan(bad)
+            error = info.value
+            assert error.index == 1 and error.waypoint.name == "right"
+            assert error.details["distance"] < clearance
+            assert "'right'" in str(error) and "waypoints[1]" in str(error) and "clearance" in str(error)
+            assert ("capsule panda_link" in str(error)) == (geometry == "capsules")
+            assert "\n" not in str(error)
+            if motion == "joint" and geometry == "convex":  # the message docs/programs.md shows, verbatim
+                docs = (TEACH.parents[1] / "docs" / "programs.md").read_text().splitlines()
+                assert str(error) in [line for line in docs if line.startswith("replay refused")]
+    # the CLI refuses the joint move too (exit via LeadThroughError) and says so in replay.json
+    joint_right = dataclasses.replace(right, motion="joint", speed=0.2)
+    bad_path = dataclasses.replace(program, waypoints=(left, joint_right)).save(tmp_path / "bad.toml")
     args = build_parser().parse_args(["replay", str(bad_path), "--scenario", str(TEACH)])
     with pytest.raises(LeadThroughError, match="right"):
         args.func(args)
