@@ -11,6 +11,12 @@ both alike:
    some link within 0.25 m of a box and random joint velocities.
 
     .venv/bin/python -m bench.geometry [--cycles 5000] [--updates 2000]
+    .venv/bin/python -m bench.geometry --backend native --cycles 20000 --rounds 4 --updates 0
+
+``--backend native``: the cycle on the compiled core (``controller.backend``; default
+"python"); ``--rounds R``: each geometry's cycles in R sessions of cycles / R, the geometries
+alternating session by session (a shared machine's load then falls on both alike);
+``--updates 0``: the cycle only.
 """
 
 from __future__ import annotations
@@ -32,27 +38,43 @@ def _us(x) -> float:
     return round(float(x) * 1e6, 1)
 
 
-def cycle_costs(model, cycles: int, progress=None) -> dict:
-    """The controller's cycle on each geometry (bench/cycle.py's loop)."""
+def cycle_costs(model, cycles: int, progress=None, backend: str = "python", rounds: int = 1) -> dict:
+    """The controller's cycle on each geometry (bench/cycle.py's loop) on ``backend``: each
+    geometry's ``cycles`` in ``rounds`` sessions (each from the home pose, with its warm-up),
+    the geometries alternating session by session."""
     from bench import cycle
 
+    if rounds < 1 or cycles < rounds:
+        raise ValueError(f"rounds = {rounds}: must be in [1, cycles = {cycles}]")
+    parts = {g: [] for g in GEOMETRIES}
+    for r in range(rounds):
+        n = cycles // rounds + (1 if r < cycles % rounds else 0)
+        for geometry in GEOMETRIES:
+            parts[geometry].append(cycle.run(n, model=model, progress=progress, link_geometry=geometry,
+                                             backend=backend))
     out = {}
     constraints = list(cycle.BLOCKS).index("constraints") if "constraints" in cycle.BLOCKS else None
     for geometry in GEOMETRIES:
-        run = cycle.run(cycles, model=model, progress=progress, link_geometry=geometry)
-        ct, cpu = run.cycle_time, run.cpu_time
+        runs = parts[geometry]
+        ct = np.concatenate([r.cycle_time for r in runs])
+        cpu = np.concatenate([r.cpu_time for r in runs])
+        rows = np.concatenate([r.rows for r in runs])
+        status = np.concatenate([r.status for r in runs])
         stats = {
+            "backend": backend, "rounds": rounds,
             "cycles": int(ct.size),
             "cycle_median_us": _us(np.median(ct)), "cycle_p90_us": _us(np.percentile(ct, 90)),
-            "cycle_p99_us": _us(np.percentile(ct, 99)),
+            "cycle_p99_us": _us(np.percentile(ct, 99)), "cycle_p99.9_us": _us(np.percentile(ct, 99.9)),
+            "cycle_max_us": _us(np.max(ct)),
             "cpu_median_us": _us(np.median(cpu)), "cpu_p99_us": _us(np.percentile(cpu, 99)),
-            "rows_median_when_active": int(np.median(run.rows[run.rows > 0])) if (run.rows > 0).any() else 0,
-            "rows_max": int(run.rows.max()),
-            "relaxed_cycles": int((run.status == 1).sum()), "braking_cycles": int((run.status == 2).sum()),
-            "min_distance_m": round(float(np.min(run.min_distance)), 5),
+            "cpu_max_us": _us(np.max(cpu)),
+            "rows_median_when_active": int(np.median(rows[rows > 0])) if (rows > 0).any() else 0,
+            "rows_max": int(rows.max()),
+            "relaxed_cycles": int((status == 1).sum()), "braking_cycles": int((status == 2).sum()),
+            "min_distance_m": round(float(min(np.min(r.min_distance) for r in runs)), 5),
         }
         if constraints is not None:
-            block = run.block_time[:, constraints]
+            block = np.concatenate([r.block_time[:, constraints] for r in runs])
             stats["constraints_median_us"] = _us(np.median(block))
             stats["constraints_p99_us"] = _us(np.percentile(block, 99))
         out[geometry] = stats
@@ -111,21 +133,29 @@ def update_costs(model, updates: int, seed: int = 0) -> dict:
     return out
 
 
-def run(model=None, cycles: int = 5000, updates: int = 2000, progress=None) -> dict:
+def run(model=None, cycles: int = 5000, updates: int = 2000, progress=None, backend: str = "python",
+        rounds: int = 1) -> dict:
     model = model or load_robot("panda")
     t0 = time.perf_counter()
-    out = {"cycle": cycle_costs(model, cycles, progress), "update": update_costs(model, updates)}
+    out = {"cycle": cycle_costs(model, cycles, progress, backend, rounds)}
+    if updates:
+        out["update"] = update_costs(model, updates)
     out["wall_s"] = round(time.perf_counter() - t0, 1)
     return out
 
 
 def markdown(res: dict) -> str:
-    c, u = res["cycle"], res["update"]
+    c, u = res["cycle"], res.get("update")
+    backend = c["convex"].get("backend", "python")
     lines = ["Both geometries in one run, taking turns (`python -m bench.geometry`). The cycle: "
-             "`bench/cycle.py`'s loop (Panda, three boxes, goal-seeking pushes); the update: "
-             "`SafetyConstraints.update` at 200 configurations with a link within 0.25 m of a box.", "",
+             f"`bench/cycle.py`'s loop (Panda, three boxes, goal-seeking pushes), `{backend}` back end, "
+             f"{c['convex'].get('rounds', 1)} session(s) per geometry"
+             + ("; the update: `SafetyConstraints.update` at 200 configurations with a link within 0.25 m "
+                "of a box." if u else "."), "",
              "| | convex (default) | capsules |", "|---|---|---|"]
-    rows = [("cycle median / p99 [us]", lambda s: f"{s['cycle_median_us']:.0f} / {s['cycle_p99_us']:.0f}", c),
+    rows = [("cycle median / p99 / p99.9 / max [us]",
+             lambda s: f"{s['cycle_median_us']:.0f} / {s['cycle_p99_us']:.0f} / "
+                       f"{s.get('cycle_p99.9_us', float('nan')):.0f} / {s.get('cycle_max_us', float('nan')):.0f}", c),
             ("cycle CPU median / p99 [us]", lambda s: f"{s['cpu_median_us']:.0f} / {s['cpu_p99_us']:.0f}", c),
             ("constraints block median / p99 [us]",
              lambda s: f"{s.get('constraints_median_us', float('nan')):.0f} / {s.get('constraints_p99_us', float('nan')):.0f}", c),
@@ -137,17 +167,20 @@ def markdown(res: dict) -> str:
             ("bodies; pairs computed per update (mean)", lambda s: f"{s['bodies']}; {s['pairs_computed_mean']}", u),
             ("rows per update, mean / max (buffer)", lambda s: f"{s['rows_mean']} / {s['rows_max']} ({s['max_rows']})", u)]
     for label, fmt, src in rows:
-        lines.append(f"| {label} | {fmt(src['convex'])} | {fmt(src['capsules'])} |")
+        if src is not None:
+            lines.append(f"| {label} | {fmt(src['convex'])} | {fmt(src['capsules'])} |")
     return "\n".join(lines)
 
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--cycles", type=int, default=5000)
-    p.add_argument("--updates", type=int, default=2000)
+    p.add_argument("--updates", type=int, default=2000, help="row updates per geometry (0: none)")
+    p.add_argument("--backend", default="python", choices=("python", "native"), help="the cycle's back end")
+    p.add_argument("--rounds", type=int, default=1, help="sessions per geometry, alternating")
     p.add_argument("--json", default=None, help="also write the results here")
     args = p.parse_args()
-    res = run(cycles=args.cycles, updates=args.updates)
+    res = run(cycles=args.cycles, updates=args.updates, backend=args.backend, rounds=args.rounds)
     print(markdown(res))
     if args.json:
         with open(args.json, "w") as f:

@@ -190,6 +190,19 @@ def stage_cycle(args, model, results: dict) -> None:
                 f"p99.9 {summary['p99.9_us']:.0f} us, max {summary['max_us']:.0f} us; CPU median "
                 f"{summary['cpu_median_us']:.0f} us; rows in "
                 f"{100 * summary['fraction_cycles_with_obstacle_rows']:.0f} % of cycles")
+    if "gc_enabled" in out.get("native", {}):  # the capsules beside the default (convex), gc on
+        say(f"cycle (native, capsules): {args.cycles} cycles, gc enabled")
+        try:
+            with bar(args.cycles + cycle.WARMUP_CYCLES, "cycle native capsules") as b:
+                run_ = cycle.run(args.cycles, model=model, progress=b.update, backend="native",
+                                 link_geometry="capsules")
+            summary = cycle.summarize(run_)
+            summary.update(backend="native", link_geometry="capsules")
+            out["native"]["capsules_gc_enabled"] = summary
+            say(f"cycle native capsules: median {summary['median_us']:.0f} us, p99 {summary['p99_us']:.0f} us, "
+                f"max {summary['max_us']:.0f} us")
+        except Exception as exc:  # noqa: BLE001 - recorded, the other figures stand
+            out["native"]["capsules_error"] = f"{type(exc).__name__}: {exc}"
     from bench import floor
 
     say("cycle: the floor, the Python cycle's library calls replayed alone (bench/floor.py)")
@@ -436,6 +449,13 @@ def write_readme(results: dict, path: Path, command: str) -> None:
                  f"{s['median_us']:.0f} / {s['p99_us']:.0f} / {s['p99.9_us']:.0f} / {s['max_us']:.0f} us | "
                  f"<= 100 / <= 250 / - / < 1000 us | median {_ok(s['goals_met']['median'])}, "
                  f"p99 {_ok(s['goals_met']['p99'])}, max {_ok(s['goals_met']['max'])} |")
+    s = nat.get("capsules_gc_enabled")
+    if s:
+        L.append(f"| 1 | same, `link_geometry = \"capsules\"` (the default is convex), gc on, {s['cycles']:,} "
+                 f"cycles: median / p99 / p99.9 / max | {s['median_us']:.0f} / {s['p99_us']:.0f} / "
+                 f"{s['p99.9_us']:.0f} / {s['max_us']:.0f} us | | (for comparison) |")
+    if nat.get("capsules_error"):
+        L.append(f"| 1 | native cycle benchmark, capsules | failed: {nat['capsules_error']} | | |")
     if nat.get("error"):
         L.append(f"| 1 | native cycle benchmark | failed: {nat['error']} | | |")
     fl = results.get("floor", {})
