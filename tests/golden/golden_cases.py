@@ -18,7 +18,7 @@ CASES = {
     "exp1": ("exp1.toml", 2.4),   # the -X push: vote, take the axis, move 0.25 m, brake
     "exp1_rotation": ("exp1.toml", None),
     "exp3": ("exp3.toml", 2.0),   # the goal pull past the box: obstacle rows in every cycle (capsules)
-    "exp3_convex": ("exp3.toml", 2.0),  # the same on the links' convex geometry (exp3.toml sets it)
+    "exp3_convex": ("exp3.toml", 2.0),  # the same on the links' convex geometry (the default)
     "exp4": ("exp4.toml", 2.0),   # plain mode
     "faults": (None, 2.0),
 }
@@ -49,6 +49,6 @@ def scenario_of(name: str):
         s["to"] = min(s["to"], duration)
     data.setdefault("controller", {})["friction"] = "nominal"
     data["controller"]["backend"] = "python"  # the reference specification (module docstring)
-    if name == "exp3":  # the trace from before the convex link geometry (issue 14): capsules
+    if name == "exp3":  # the trace from before the convex link geometry (issue 14): capsules, pinned
         data["controller"]["link_geometry"] = "capsules"
     return scenario_from_dict(data, base_dir=SCENARIOS)

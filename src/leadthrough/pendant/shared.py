@@ -42,7 +42,7 @@ def snapshot_fields(n: int) -> tuple[tuple[str, int], ...]:
     (row-major 3x3), tcp_speed [m/s], tcp_angular_speed [rad/s]: the TCP (truth, else the
     commanded pose); wrench: the controller's estimate; push: the hand's applied wrench (sim);
     min_distance: smallest robot–obstacle distance [m] (the plant's geometry in simulation,
-    the controller's capsules otherwise; inf: none); step_time, step_time_max: the
+    the controller's link geometry otherwise; inf: none); step_time, step_time_max: the
     controller's compute time of the cycle and its maximum over the last second [s];
     period [s]; cycles, late_cycles, overruns: totals since the pendant started (cycles run,
     periods the loop fell behind the wall clock or samples the robot missed,

@@ -26,7 +26,10 @@ from ...io.robot_files import bundled_robot_names, load_robot
 from ...sim.faults import FAULT_KINDS
 
 CLEARANCE = 0.05  # [m] every run's clearance
-MIN_GAP = 0.02  # [m] a drawn box is at least this much beyond the clearance from every link capsule
+# [m] a drawn box is at least this much beyond the clearance from every link capsule; the
+# capsules enclose the convex bodies (the controller's default geometry), so the same draw
+# holds for either geometry and the seeds draw the same scenarios as before convex was the default
+MIN_GAP = 0.02
 SEGMENT_SAMPLES = 41  # points per capsule axis for the drawing's distance check
 
 _models: dict[str, object] = {}
