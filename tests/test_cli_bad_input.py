@@ -103,7 +103,11 @@ run_case("too-many-obstacles", r"obstacles = '\[101 tables\]': at most 100 \[\[o
          obstacles=[{"point": [1.0, 1.0, 1.0]}] * 101)
 run_case("too-many-vertices", r"obstacles\[0\].vertices = '\[2000 points\]': at most 1000 points",
          obstacles=[{"vertices": [[1.0, 1.0, 1.0 + 1e-4 * i] for i in range(2000)]}])
-run_case("robot-not-table", r"robot = 'panda': must be a table", robot="panda")
+run_case("robot-not-table", r"robot = 'panda': must be a table \(\[robot\] with keys among 'model', 'urdf', 'tcp', "
+         r"'locked_joints', 'q0', 'driver', 'host', 'port', 'torque_signals' or 'torque_scale'\), not a string",
+         robot="panda")
+run_case("controller-not-table", r"controller = 3: must be a table \(\[controller\] with keys among .*'backend'.*\), not a number",
+         controller=3)
 run_case("operator-table", r"operator = .*must be an array of tables", operator={"from": 0.1})
 run_case("not-toml", r"scenario file '.*s.toml' is not valid TOML", text="name = \n")
 run_case("not-utf8", r"scenario file '.*s.toml' is not UTF-8 text: invalid start byte at byte 8", text=b"name = \"\xff\xfe\"\n")
@@ -137,6 +141,8 @@ run_case("robot-urdf-directory", r"URDF file '.*' is a directory", robot={"urdf"
          files={"d.urdf/x": ""})
 run_case("robot-urdf-not-xml", r"URDF file '.*a.urdf' is not valid XML", robot={"urdf": "a.urdf", "tcp": "tool"},
          files={"a.urdf": "<robot name='x'><link></robot>"})
+run_case("robot-urdf-no-joint", r"URDF a.urdf has no movable joint: an arm needs revolute, continuous or prismatic joints",
+         robot={"urdf": "a.urdf", "tcp": "tool"}, files={"a.urdf": "<robot name='x'><link name='tool'/></robot>"})
 run_case("robot-urdf-html", r"URDF file '.*a.urdf' is not a URDF: its root element is <html>",
          robot={"urdf": "a.urdf", "tcp": "tool"}, files={"a.urdf": "<html><body/></html>"})
 
@@ -680,6 +686,14 @@ case("drive-unknown-flag", ["drive", "{tmp}/s.toml", "--out", "{tmp}/o", "--fast
 # -- the other commands' flags, and the top level --------------------------------------------------
 CAMPAIGN_HEADER = ('{"format": "leadthrough-campaign-runs", "version": 1, "runs": 4, "seed": 0, "robots": ["panda"], '
                    '"robot_files_sha256": {}}\n')
+_FLAT_ARM = ('<robot name="f"><link name="b"/><link name="c"><inertial><mass value="1"/><inertia ixx="0.01" '
+             'iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial><collision><geometry><mesh filename="flat.obj"/>'
+             '</geometry></collision></link><joint name="j" type="revolute"><parent link="b"/><child link="c"/>'
+             '<axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint></robot>')
+case("campaign-robot-the-simulator-refuses", ["campaign", "--robot", "{tmp}/f.toml", "--runs", "1", "--out", "{tmp}/c"],
+     r"MuJoCo cannot build the simulated f from f.urdf: at least 4 vertices required; Element name 'flat'",
+     {"f.toml": 'name = "f"\nurdf = "f.urdf"\ntcp = "c"\n', "f.urdf": _FLAT_ARM,
+      "flat.obj": "v 0 0 0\nv 0.1 0 0\nv 0 0.1 0\nf 1 2 3\n"})
 case("campaign-runs-zero", ["campaign", "--runs", "0", "--out", "{tmp}/c"], r"--runs = 0: must be an integer >= 1")
 case("campaign-runs-text", ["campaign", "--runs", "many"], r"argument --runs: invalid int value: 'many'")
 case("campaign-processes-text", ["campaign", "--processes", "all"], r"argument --processes: invalid int value")
