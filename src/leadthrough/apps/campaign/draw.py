@@ -6,7 +6,8 @@ Run ``seed`` of a campaign over the robots ``robots`` uses ``robots[seed % len(r
 
 * a start pose within 0.3 rad of the robot's home (clear of the joint limits);
 * up to three boxes placed close to the arm's links, clear of the clearance by 2 cm at least
-  (and of the fixed base by the clearance), and in half the runs a box in front of the tool, its face 3-12 cm beyond the clearance;
+  (and of the fixed base by the clearance), and in half the runs a box in front of the tool,
+  its face 3-12 cm beyond the clearance;
 * two to four operator segments: pushes along an axis with cross-talk, pushes aimed at a box
   (the axis from the tool to the nearest point of the box), pushes along a face of a box (an
   axis parallel to the face nearest to the tool), turns, goals, releases of the enabling
