@@ -89,6 +89,32 @@ def test_non_finite_state_mujoco_warnings_and_a_clock_that_jumps_are_faults(pand
     assert "simulation_unstable" not in kinds
 
 
+@pytest.mark.parametrize("plant", ["compiled", "python"])
+def test_an_error_mujoco_raises_in_a_period_is_named_as_mujocos(plant, panda, monkeypatch):
+    """mj_step's own errors (mju_error: here an invalid integrator) reach the fault as
+    "MuJoCo: <function>: <subject>" from either plant period, compiled or the Python loop."""
+    from leadthrough.sim.native_period import NativePeriod
+
+    if plant == "python":
+        monkeypatch.setenv("LEADTHROUGH_PYTHON_PLANT", "1")
+    calls = []
+    original = NativePeriod.run
+
+    def counted(self):
+        calls.append(1)
+        return original(self)
+
+    monkeypatch.setattr(NativePeriod, "run", counted)
+    robot = SimRobot(panda, PlantConfig(), rate_hz=250, hand=_push([0.0, 0.0, 0.0]))
+    robot.start()
+    robot.read()
+    robot.plant.mj_model.opt.integrator = 99
+    robot.write(None)
+    assert (len(calls) > 0) == (plant == "compiled")
+    assert robot.fault == "the simulation failed at t = 0 s: MuJoCo: mj_step: invalid integrator"
+    assert [e.kind.value for e in robot.pop_events()] == ["simulation_unstable"]
+
+
 def test_a_new_session_clears_the_fault(panda):
     robot = _started(panda)
     robot.plant.mj_data.qvel[0] = np.inf
