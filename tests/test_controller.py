@@ -166,3 +166,51 @@ def test_non_finite_references_stop_and_hold_where_the_robot_is(panda):
     assert np.allclose(cmd.q_ref, meas.q, atol=1e-3) and cmd.status is Status.PROTECTIVE_STOP
     kinds = [e.kind for e in ctrl.pop_events()]
     assert "rows_unavailable" in kinds and "references_non_finite" in kinds
+
+
+def _first_axis_cycle(panda, backend, joint_offset, cycles=600):
+    ctrl = LeadThroughController(panda, ControllerConfig(backend=backend), friction="none")
+    ctrl.reset(panda.home)
+    meas = Measurement.zeros(panda.n)
+    q = np.array(panda.home, dtype=float)
+    q[0] += joint_offset  # the measured robot stands beside its reference (a servo's lag)
+    meas.q[:] = q
+    meas.tau[:] = panda.gravity(q) - panda.tcp_jacobian(q).T @ np.r_[15.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    for k in range(cycles):
+        meas.t = k * ctrl.dt
+        if ctrl.step(meas).state == State.TRANSLATE_X:
+            return k
+    return None
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_a_new_axis_waits_for_the_robot_to_settle_on_its_reference(panda, backend):
+    """The axis line starts at the commanded pose: a robot standing beside it (here joint 1
+    off its reference) would catch up across the line. Within half the off-axis tolerances
+    the axis is taken at once; beyond them it waits until SETTLE_WAIT after the majority."""
+    from leadthrough.controller.controller import SETTLE_ANGLE, SETTLE_POSITION, SETTLE_WAIT
+
+    J = panda.tcp_jacobian(np.array(panda.home, dtype=float))
+    reach, turn = float(np.linalg.norm(J[:3, 0])), float(np.linalg.norm(J[3:, 0]))
+    near = 0.25 * min(SETTLE_POSITION / reach, SETTLE_ANGLE / turn)
+    far = 4.0 * SETTLE_POSITION / reach
+    wait = round(SETTLE_WAIT / ControllerConfig().dt)
+    on = _first_axis_cycle(panda, backend, 0.0)
+    assert on is not None and on > 10
+    assert _first_axis_cycle(panda, backend, near) == on
+    assert _first_axis_cycle(panda, backend, far) - on in (wait, wait + 1)
+
+
+def test_a_shoulder_that_lagged_at_its_effort_limit_settles_before_the_next_axis():
+    """Campaign seed 10274 (TALOS arm, 1000-run campaign): braking out of TRANSLATE_Y with the
+    shoulder at its 22.3 N m effort limit (gravity and the hand take most of it), the joint
+    lagged its reference by 4.4 mrad; the next axis (TRANSLATE_Z) started from the commanded
+    pose and the true tool caught up across its line: 34 cycles up to 0.99 mm and 0.23 deg off
+    the axis. The axis now waits (156 ms here) for the robot to settle: 0 off-axis cycles."""
+    from leadthrough.apps.campaign.draw import default_robots, model_for, random_scenario, robot_for
+
+    robot = robot_for(10274, default_robots())
+    assert robot == "talos_arm"
+    metrics = run_scenario(scenario_from_dict(random_scenario(10274, robot)), model=model_for(robot)).metrics
+    assert metrics["status"] == "ok" and metrics["qp_failures"] == 0
+    assert metrics["off_axis_cycles"] == 0

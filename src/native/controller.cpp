@@ -30,7 +30,8 @@ int overall_status(int motion, int safety, bool protective_stop) {
 
 Controller::Controller(const ControllerBlocks& b, const ControllerSettings& s)
     : blocks(b), n(b.stage->n), dt(s.dt), accurate(s.accurate), good_q(n, 0.0), good_qd(n, 0.0),
-      good_tau(n, 0.0), qd_max_(s.qd_max, s.qd_max + n), zeros_(n, 0.0) {
+      good_tau(n, 0.0), qd_max_(s.qd_max, s.qd_max + n), zeros_(n, 0.0),
+      settle_dq_(n, 0.0) {
   for (int i = 0; i < 2; ++i) {
     twist_limit_[i] = s.twist_limit[i];
     accel_limit_[i] = s.accel_limit[i];
@@ -113,7 +114,11 @@ void Controller::run(Clock::time_point start, int outcome, const Sample& arrived
     const bool rest = at_rest();
     note_changes(m, rest);
     // a new axis only from an estimate that sees every direction (controller.py)
-    const bool ready = rest && !(blocks.observer->status & OBSERVER_DAMPED);
+    bool ready = rest && !(blocks.observer->status & OBSERVER_DAMPED);
+    if (ready && majority != NO_AXIS && blocks.fsm->state == STOP)
+      ready = settled(m, t_now);
+    else
+      unsettled_since = std::numeric_limits<double>::quiet_NaN();
     state = blocks.fsm->update(en, m.orientation, majority, ready, t_now,
                                en == m.enabled ? ENABLE_RELEASED : SUPERVISOR);
     t3 = Clock::now();
@@ -231,6 +236,24 @@ void Controller::note_changes(const Sample& m, bool rest) {  // _note_changes
   }
   was_enabled = m.enabled;
   was_orientation = m.orientation;
+}
+
+// _settled: J (q_ref - q) within kSettlePosition, kSettleAngle, or a majority waited kSettleWait
+bool Controller::settled(const Sample& m, double t) {
+  const auto& J = blocks.stage->blocks.kin->J;
+  const double* q_ref = blocks.stage->blocks.references->q.data();
+  for (int j = 0; j < n; ++j) settle_dq_[j] = q_ref[j] - m.q[j];
+  for (int i = 0; i < 6; ++i) {
+    double sum = 0.0;
+    for (int j = 0; j < n; ++j) sum += J(i, j) * settle_dq_[j];
+    settle_error_[i] = sum;
+  }
+  if (norm3(settle_error_) < kSettlePosition && norm3(settle_error_ + 3) < kSettleAngle) {
+    unsettled_since = std::numeric_limits<double>::quiet_NaN();
+    return true;
+  }
+  if (std::isnan(unsettled_since)) unsettled_since = t;
+  return t - unsettled_since >= kSettleWait;
 }
 
 // -- references -----------------------------------------------------------------------------

@@ -13,7 +13,9 @@ sample and result (hold, brake, protective stop; see its table) and the cycle re
 Motion along an axis (accurate mode): when the state machine takes an axis (from Stop, at
 rest, and with the observer undamped: near a singularity a push along the singular direction
 is invisible, so no new axis is taken there) the admittance filter starts from the commanded
-pose. While in the axis state it
+pose. The axis also waits (at most ``SETTLE_WAIT``) for the robot to have settled on that pose:
+an arm whose servo lagged while it braked (a shoulder at its effort limit) would otherwise
+catch up with the reference across the new axis line, off the axis by the lag. While in the axis state it
 integrates the projected push; in Stop or Disabled it brakes along the same axis at the task
 acceleration limit (the tool stays on its line while it stops), and once at rest the pose is
 held (Gamma = 0: the CLIK holds all six directions).
@@ -61,6 +63,11 @@ from .supervisor import Outcome, Supervisor
 _perf = time.perf_counter
 # the rest-posture pull is full from this many times the rest speeds up (0 at rest, see _pull_scale)
 PULL_RAMP = 10.0
+# a new axis waits for the robot to be where it was commanded: its TCP within these of the
+# reference pose (half the off-axis tolerances of the metrics), for at most SETTLE_WAIT [s]
+SETTLE_POSITION = 5e-5                # [m]
+SETTLE_ANGLE = math.radians(0.025)    # [rad]
+SETTLE_WAIT = 0.5                     # [s]
 _AXIS_STATES = (State.TRANSLATE_X, State.TRANSLATE_Y, State.TRANSLATE_Z,
                 State.ROTATE_X, State.ROTATE_Y, State.ROTATE_Z)
 
@@ -161,6 +168,9 @@ class LeadThroughController:
         self._rows_failing = False
         self._released_since_stop = False
         self._observer_armed = False
+        self._unsettled_since = math.nan  # [s] since when a majority waits for the robot to settle
+        self._settle_dq = np.zeros(n)
+        self._settle_error = np.zeros(6)
         self._was_enabled = True
         self._was_orientation = False
         self.cycle = 0
@@ -184,6 +194,7 @@ class LeadThroughController:
     _rows_failing = _cycle_state("rows_failing", None, bool)
     _released_since_stop = _cycle_state("released_since_stop", None, bool)
     _observer_armed = _cycle_state("observer_armed", None, bool)
+    _unsettled_since = _cycle_state("unsettled_since", None, float)
     _was_enabled = _cycle_state("was_enabled", None, bool)
     _was_orientation = _cycle_state("was_orientation", None, bool)
     cycle = _cycle_state("cycle", None, int)
@@ -226,6 +237,7 @@ class LeadThroughController:
         self._rows_failing = False
         self._released_since_stop = False
         self._observer_armed = False
+        self._unsettled_since = math.nan
         self._motion = None
         self.cycle = 0
         self._last_motion_status = MotionStatus.OPTIMAL
@@ -297,6 +309,10 @@ class LeadThroughController:
             # push along the singular direction makes no joint torque (it is invisible), and
             # the cross-talk would win the vote
             ready = at_rest and not (self.observer.status & ObserverStatus.DAMPED)
+            if ready and majority is not None and self.fsm.state is State.STOP:
+                ready = self._settled(m, t_now)
+            else:
+                self._unsettled_since = math.nan
             state = self.fsm.update(enabled, m.orientation, majority, ready, t_now,
                                     disable_cause="enable_released" if enabled == m.enabled else "supervisor")
             t3 = _perf()
@@ -403,6 +419,23 @@ class LeadThroughController:
                 self.supervisor.note(m.t, EventKind.ORIENTATION_TOGGLED_MOVING)
         self._was_enabled = m.enabled
         self._was_orientation = m.orientation
+
+    def _settled(self, m: Measurement, t: float) -> bool:
+        """The measured robot is on its reference: J (q_ref - q) within SETTLE_POSITION [m] and
+        SETTLE_ANGLE [rad] (first order), or a majority has waited SETTLE_WAIT [s] since time t
+        [s] (a servo that keeps an offset at rest must not block every axis)."""
+        dq, e = self._settle_dq, self._settle_error
+        np.subtract(self.references.q, m.q, out=dq)
+        np.dot(self.kin.J, dq, out=e)
+        x, y, z, wx, wy, wz = e.tolist()
+        if (math.sqrt(x * x + y * y + z * z) < SETTLE_POSITION
+                and math.sqrt(wx * wx + wy * wy + wz * wz) < SETTLE_ANGLE):
+            self._unsettled_since = math.nan
+            return True
+        since = self._unsettled_since
+        if math.isnan(since):
+            self._unsettled_since = since = t
+        return t - since >= SETTLE_WAIT
 
     # -- references ---------------------------------------------------------------------------
     def _at_rest(self) -> bool:
