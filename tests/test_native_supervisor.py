@@ -64,6 +64,7 @@ def assert_state_agrees(nat, py):
     assert (nat.sample_ok, nat.stopped, nat.stop_cause, nat.bad_samples, nat.overruns) == \
         (py.sample_ok, py.stopped, py.stop_cause, py.bad_samples, py.overruns)
     assert _same(nat._last_t, py._last_t) and _same(nat._good_t, py._good_t) and nat._has_last == py._has_last
+    assert nat._missed == py._missed
     np.testing.assert_array_equal(nat._last_q, py._last_q)
     np.testing.assert_array_equal(nat._near, py._near)
 

@@ -82,6 +82,27 @@ def test_dropped_samples_brake_and_rearm_the_observer(panda):
     assert_within_limits(panda, log, resync=i)
 
 
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_a_late_sample_that_also_jumped_still_brakes(panda, backend):
+    """Five samples dropped and the first one after them jumped (campaign seed 10983, z1: the
+    jump hid the gap, the cycle held on a 20 ms old sample and went on along the axis while the
+    robot had braked, and the true tool left the axis by 0.21 mm). The gap is seen before the
+    sample is judged: the cycle brakes at once, and the references restart from the first good
+    sample after it."""
+    m, log = run(panda, faulted([{"at": 1.0, "kind": "drop", "cycles": 5},
+                                 {"at": 1.0 + 4.5 * DT, "kind": "jump", "joint": 3, "cycles": 2}], backend=backend))
+    (missed,) = events_of(m, "missed_samples")
+    (jump,) = events_of(m, "jump")
+    assert missed["missed"] == 5 and missed["t"] == pytest.approx(1.0 + 5 * DT)
+    assert jump["t"] == missed["t"] and jump["outcome"] == "hold"
+    assert m["protective_stops"] == 0
+    i = int(round(missed["t"] / DT))
+    assert log.state[i] == 0 and log.state[i + 1] == 0  # braking on both jumped samples
+    good = i + 2  # the first good sample: the references restart from the measured state
+    assert np.allclose(log.qd_ref[good], log.qd[good], atol=0.05)
+    assert_within_limits(panda, log, resync=good)
+
+
 def test_a_torque_spike_reads_as_a_collision(panda):
     m, log = run(panda, faulted([{"at": 1.0, "kind": "spike", "signal": "tau", "joint": 2, "cycles": 8,
                                   "magnitude": 60.0}]))

@@ -130,6 +130,7 @@ void bind_supervisor(nb::module_& m) {
       .def_ro("overruns", &Supervisor::overruns)
       .def_ro("sample_ok", &Supervisor::sample_ok)
       .def_ro("has_last", &Supervisor::has_last)
+      .def_ro("missed", &Supervisor::missed)
       .def_prop_ro("last_t", [](const Supervisor& s) -> std::optional<double> {
              return s.has_last_t ? std::optional<double>(s.last_t) : std::nullopt; })
       .def_prop_ro("good_t", [](const Supervisor& s) -> std::optional<double> {

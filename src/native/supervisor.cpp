@@ -44,6 +44,7 @@ void Supervisor::reset(const double* q, bool has_t, double t) {
   stop_cause = -1;
   bad_samples = 0;
   overruns = 0;
+  missed = false;
   has_last_t = has_good_t = has_t;
   last_t = good_t = has_t ? t : 0.0;
   sample_ok = true;
@@ -60,6 +61,15 @@ int Supervisor::check_measurement(double t, const double* q, const double* qd, c
     e.kind = SUP_STALE;
     e.last_t = last_t;
     return bad(t, e);
+  }
+  // late: checked before the sample itself (supervisor.py)
+  if (has_last && has_last_t && std::isfinite(t) && t - last_t > 1.5 * dt_) {
+    SupervisorEvent e;
+    e.kind = SUP_MISSED_SAMPLES;
+    // int(round(x)): round half to even, as std::nearbyint in the default rounding mode
+    e.missed = static_cast<long long>(std::nearbyint(std::min((t - last_t) / dt_, 1e12))) - 1;
+    push(t, e);
+    missed = true;
   }
   // one buffer of |signal - centre| - half range over q, qd and tau: all <= 0 means finite and
   // in range (NaN and inf fail the test)
@@ -91,7 +101,6 @@ int Supervisor::check_measurement(double t, const double* q, const double* qd, c
   }
   int outcome = SUP_CONTINUE;
   if (has_last) {
-    const double elapsed = has_last_t ? t - last_t : dt_;
     const double since = since_good(t);
     bool no_jump = true;
     for (int i = 0; i < n; ++i) {
@@ -110,14 +119,10 @@ int Supervisor::check_measurement(double t, const double* q, const double* qd, c
       arrived(t);
       return outcome;
     }
-    if (elapsed > 1.5 * dt_) {
-      SupervisorEvent e;
-      e.kind = SUP_MISSED_SAMPLES;
-      // int(round(x)): round half to even, as std::nearbyint in the default rounding mode
-      e.missed = static_cast<long long>(std::nearbyint(std::min(elapsed / dt_, 1e12))) - 1;
-      push(t, e);
-      outcome = SUP_BRAKE;
-    }
+  }
+  if (missed) {
+    missed = false;
+    outcome = SUP_BRAKE;
   }
   sample_ok = true;
   bad_samples = 0;
@@ -224,7 +229,8 @@ int Supervisor::bad(double t, SupervisorEvent e) {
     s.consecutive = bad_samples;
     return stop_with(t, s);
   }
-  return stopped ? SUP_PROTECTIVE_STOP : SUP_HOLD;
+  if (stopped) return SUP_PROTECTIVE_STOP;
+  return missed ? SUP_BRAKE : SUP_HOLD;
 }
 
 // Supervisor._since_good: capped so an absurd time stamp cannot overflow the allowed step

@@ -129,6 +129,7 @@ class Supervisor {
   int stop_cause = -1;  // SupervisorEventKind of the stop, -1: None
   long long bad_samples = 0;
   long long overruns = 0;
+  bool missed = false;  // _missed: samples were missed and no good sample has come since
   bool sample_ok = true;
   bool has_last = false;
   bool has_last_t = false;

@@ -121,6 +121,10 @@ class NativeSupervisor:
     def _has_last(self) -> bool:
         return self._core.has_last
 
+    @property
+    def _missed(self) -> bool:
+        return self._core.missed
+
     # -- Supervisor's interface -----------------------------------------------------------------
     def reset(self, q: np.ndarray | None, t: float | None = None) -> None:
         """Clear every latch (the explicit reset of a protective stop)."""

@@ -14,6 +14,9 @@ out_of_range               q outside its limits by > tolerance,       protective
 stale                      time not advancing                          hold; protective stop
                                                                       after bad_sample_limit
 missed_samples             time advanced by > 1.5 periods             brake; observer re-armed
+                                                                      (a late sample that is
+                                                                      bad too: brake until a
+                                                                      good one)
 jump                       |q_k - q_{k-1}| larger than any motion     hold; protective stop
                            within the velocity limit allows           after bad_sample_limit
 excessive_wrench           |estimated force| > max_force or            protective stop
@@ -137,6 +140,7 @@ class Supervisor:
         self.stop_cause = None
         self.bad_samples = 0
         self.overruns = 0
+        self._missed = False  # samples were missed and no good sample has come since
         self._last_t = t
         self._good_t = t
         self.sample_ok = True
@@ -156,6 +160,11 @@ class Supervisor:
             return self._bad(t, "malformed")
         if self._last_t is not None and t <= self._last_t:
             return self._bad(t, "stale", last_t=self._last_t)
+        # late: checked before the sample itself, so that a late sample that is also bad (a
+        # jump, a NaN) still brakes, and the references restart from the next good one
+        if self._has_last and self._last_t is not None and math.isfinite(t) and t - self._last_t > 1.5 * self.dt:
+            self._event(t, "missed_samples", missed=int(round(min((t - self._last_t) / self.dt, 1e12))) - 1)
+            self._missed = True
         # fast path: one buffer of |signal - centre| - half range over q, qd and tau; all
         # <= 0 means finite and in range (NaN and inf make the max fail the test)
         n = self._n
@@ -176,7 +185,6 @@ class Supervisor:
             return self.stop(t, "out_of_range", joint=self._first_bad(q, qd, tau))
         outcome = Outcome.CONTINUE
         if self._has_last:
-            elapsed = t - self._last_t if self._last_t is not None else self.dt
             step = self._tmp
             np.subtract(q, self._last_q, out=step)
             np.abs(step, out=step)
@@ -187,9 +195,9 @@ class Supervisor:
                 outcome = self._bad(t, "jump", joint=self.joint_names[j], step=float(step[j]))
                 self._arrived(t)
                 return outcome
-            if elapsed > 1.5 * self.dt:
-                self._event(t, "missed_samples", missed=int(round(min(elapsed / self.dt, 1e12))) - 1)
-                outcome = Outcome.BRAKE
+        if self._missed:
+            self._missed = False
+            outcome = Outcome.BRAKE
         self.sample_ok = True
         self.bad_samples = 0
         self._last_t = t
@@ -260,7 +268,9 @@ class Supervisor:
             self._event(t, cause, outcome="hold", **info)
         if self.bad_samples >= self.config.bad_sample_limit:
             return self.stop(t, cause, consecutive=self.bad_samples)
-        return Outcome.PROTECTIVE_STOP if self.stopped else Outcome.HOLD
+        if self.stopped:
+            return Outcome.PROTECTIVE_STOP
+        return Outcome.BRAKE if self._missed else Outcome.HOLD
 
     def _limits(self, t, q) -> None:
         near = (q < self.warn_min) | (q > self.warn_max)
