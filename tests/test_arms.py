@@ -132,6 +132,30 @@ def test_an_arm_without_effort_limits_is_refused_naming_the_joint_and_the_key(tm
         robot_from_urdf(urdf, tcp="tool", locked_joints=["gripper_joint"])
 
 
+def test_an_arm_that_can_barely_hold_itself_is_refused_naming_the_joint():
+    """Baxter's URDF leaves out its shoulder's gravity spring: left_s1 needs 92 % of its 50 N m
+    only to stand at home, and any push overpowered it (a 16-run campaign: 3513 speed and 701
+    joint-limit breaches). Such an arm is refused; with the effort a spring adds, it loads."""
+    from leadthrough.robot.model import HOLDING_SHARE
+
+    panda = load_robot("panda")
+    g = np.abs(panda.gravity(np.array(panda.home)))
+    j = int(np.argmax(g))
+    weak = np.array(panda.tau_max, dtype=float)
+    weak[j] = g[j] / (HOLDING_SHARE + 0.05)
+    urdf = panda.urdf_path
+    with pytest.raises(RobotModelError, match=rf"^joint '{panda.joint_names[j]}' needs {g[j]:.3g} N m of its "
+                                              rf"{weak[j]:.3g} N m effort limit to hold the arm against gravity at "
+                                              r"the home pose \(80%; at most 75%, the rest is for the operator's push "
+                                              r"and for braking\); give effort_limits in a robot file \(a joint with a "
+                                              r"gravity spring holds more than its motor alone\) or another home$"):
+        robot_from_urdf(urdf, tcp=panda.tcp_frame, home=panda.home, effort_limits=weak,
+                        package_dirs=panda.spec.package_dirs, locked_joints=panda.spec.locked_joints)
+    weak[j] = g[j] / (HOLDING_SHARE - 0.05)
+    robot_from_urdf(urdf, tcp=panda.tcp_frame, home=panda.home, effort_limits=weak,
+                    package_dirs=panda.spec.package_dirs, locked_joints=panda.spec.locked_joints)
+
+
 def test_an_arm_without_velocity_limits_is_refused_naming_the_joint_and_the_key(tmp_path):
     urdf = _edited_my_arm(tmp_path, 'velocity="3.0"', 'velocity="0"')
     with pytest.raises(RobotModelError, match=r"joint '\w+' has no velocity limit in the URDF \(0.0\); "

@@ -28,6 +28,9 @@ from .friction import FrictionParameters
 from .urdf_tree import joint_tree, static_links
 from .spec import DEFAULT_ACCELERATION_LIMIT, DEFAULT_ARMATURE_ACCELERATION, RobotSpec
 
+# an arm must hold itself at its home pose within this share of every joint's effort limit
+HOLDING_SHARE = 0.75
+
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
 _REVOLUTE = ("JointModelRX", "JointModelRY", "JointModelRZ", "JointModelRevoluteUnaligned")
@@ -166,6 +169,7 @@ class RobotModel:
         self.pin_model = model
         self.geometry_model = geom
         self._data = model.createData()
+        self._check_holds_itself()
         self._convex = _SharedCache()
         self._base = _SharedCache()
 
@@ -193,6 +197,20 @@ class RobotModel:
                 raise RobotModelError(
                     f"joint {model.names[jid]!r} is of type {short}; supported are revolute, "
                     "continuous and prismatic joints (lock the others with locked_joints)")
+
+    def _check_holds_itself(self) -> None:
+        """Every joint holds the arm against gravity at the home pose within HOLDING_SHARE of
+        its effort limit: an arm that needs (nearly) all of it only to stand (a URDF that leaves
+        out a gravity spring, e.g. Baxter's shoulder: 92 %) gives way to any push and falls."""
+        g = np.abs(self.gravity(self.home))
+        share = g / self.tau_max
+        j = int(np.argmax(share))
+        if share[j] > HOLDING_SHARE:
+            raise RobotModelError(
+                f"joint {self.joint_names[j]!r} needs {g[j]:.3g} N m of its {self.tau_max[j]:.3g} N m effort limit "
+                f"to hold the arm against gravity at the home pose ({share[j]:.0%}; at most {HOLDING_SHARE:.0%}, "
+                "the rest is for the operator's push and for braking); give effort_limits in a robot file "
+                "(a joint with a gravity spring holds more than its motor alone) or another home")
 
     def _check_link_inertias(self, root) -> None:
         """Every <inertial> of a link that moves is physical: mass >= 0, a symmetric inertia
