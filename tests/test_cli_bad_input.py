@@ -231,6 +231,8 @@ ROBOT_FILE_CASES = {
     "effort-huge": (robot_file(effort_limits=[1e9, 1.0, 1.0]), r"arm.toml: effort_limits = .*in \(0, 100000\] N m"),
     "acceleration-zero": (robot_file(acceleration_limits=0.0), r"arm.toml: acceleration_limits = 0.0: every entry"),
     "home-huge": (robot_file(home=[1e9, 0.0, 0.0]), r"arm.toml: home = .*every entry must be in \[-100, 100\] rad"),
+    "home-outside-limits": (robot_file(home=[0.0, 2.5, 0.0]),
+                            r"robot.home = \[0.0, 2.5, 0.0\]: joint j2 = 2.5 rad is outside \[-2, 2\]"),
     "capsule-far": (robot_file(capsules=[{"link": "link1", "a": [0, 0, 0], "b": [0, 0, 9.0], "radius": 0.1}]),
                     r"arm.toml: capsules\[0\].b = \[0, 0, 9.0\]: every coordinate must be in \[-5, 5\] m"),
     "capsule-radius": (robot_file(capsules=[{"link": "link1", "a": [0, 0, 0], "b": [0, 0, 0.2], "radius": 5.0}]),

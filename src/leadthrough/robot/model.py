@@ -161,6 +161,11 @@ class RobotModel:
                               f"must have {self.n} entries (one per joint)")
         self.home = _checks.frozen_array(np.zeros(self.n) if spec.home is None else
                                          _checks.vector("robot.home", spec.home, self.n))
+        outside = np.flatnonzero((self.home < self.q_min) | (self.home > self.q_max))
+        if outside.size:
+            j = outside[0]
+            raise ConfigError("robot.home", self.home.tolist(), f"joint {self.joint_names[j]} = {self.home[j]:g} rad "
+                              f"is outside [{self.q_min[j]:g}, {self.q_max[j]:g}]")
         self.link_names = tuple(f.name for f in model.frames if f.type == pin.FrameType.BODY)
         self.tcp_frame = spec.tcp
         self.tcp_frame_id = self._find_link_frame(model, spec.tcp, "TCP frame")
