@@ -208,6 +208,40 @@ class _Recorder(LoopObserver):
         self.out.gc_collections = sum(s["collections"] for s in gc.get_stats()) - self.gc_before
 
 
+REALTIME_PRIORITY = 80  # SCHED_FIFO priority of a real-time run (libfranka's loop: 80 as well)
+
+
+class realtime_scheduling:
+    """SCHED_FIFO at REALTIME_PRIORITY and the process's memory locked (mlockall), as a robot's
+    control thread runs (libfranka's RealtimeConfig::kEnforce); restored on exit. ``active``
+    says whether the system allowed it (root or CAP_SYS_NICE; else nothing changes)."""
+
+    def __enter__(self):
+        import ctypes
+        import os
+
+        self.active, self.locked = False, False
+        self._policy = os.sched_getscheduler(0)
+        self._param = os.sched_getparam(0)
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+            self.active = True
+        except (PermissionError, OSError):
+            return self
+        libc = ctypes.CDLL(None, use_errno=True)
+        self.locked = libc.mlockall(3) == 0  # MCL_CURRENT | MCL_FUTURE
+        return self
+
+    def __exit__(self, *exc):
+        import ctypes
+        import os
+
+        if self.locked:
+            ctypes.CDLL(None).munlockall()
+        if self.active:
+            os.sched_setscheduler(0, self._policy, self._param)
+
+
 def run(cycles: int, *, gc_enabled: bool = True, model: RobotModel | None = None,
         profile: cProfile.Profile | None = None, progress=None, instrument=None,
         link_geometry: str | None = None, backend: str = "python") -> CycleRun:
@@ -215,7 +249,8 @@ def run(cycles: int, *, gc_enabled: bool = True, model: RobotModel | None = None
     ``profile``: a cProfile.Profile enabled around each ``step`` call only.
     ``instrument(controller)``: called once the controller is built (see function_times).
     ``link_geometry``: the obstacle rows' link geometry (None: the default, convex).
-    ``backend``: the controller's back end ("python" or "native")."""
+    ``backend``: the controller's back end ("python" or "native"). Run it inside
+    ``realtime_scheduling()`` for a real-time thread's figures."""
     model = model or load_robot("panda")
     ctl = make_controller(model, link_geometry, backend)
     if instrument is not None:

@@ -190,6 +190,26 @@ def stage_cycle(args, model, results: dict) -> None:
                 f"p99.9 {summary['p99.9_us']:.0f} us, max {summary['max_us']:.0f} us; CPU median "
                 f"{summary['cpu_median_us']:.0f} us; rows in "
                 f"{100 * summary['fraction_cycles_with_obstacle_rows']:.0f} % of cycles")
+    if "gc_enabled" in out.get("native", {}):  # the same as a robot's real-time thread runs it
+        say(f"cycle (native, SCHED_FIFO {cycle.REALTIME_PRIORITY}, memory locked): {args.cycles} cycles, gc enabled")
+        try:
+            with cycle.realtime_scheduling() as rt:
+                if rt.active:
+                    with bar(args.cycles + cycle.WARMUP_CYCLES, "cycle native real-time") as b:
+                        run_ = cycle.run(args.cycles, model=model, progress=b.update, backend="native")
+            if rt.active:
+                summary = cycle.summarize(run_)
+                summary.update(backend="native", scheduler=f"SCHED_FIFO {cycle.REALTIME_PRIORITY}",
+                               memory_locked=rt.locked)
+                summary["goals_met"] = {"median": summary["median_us"] <= 100, "p99": summary["p99_us"] <= 250,
+                                        "max": summary["max_us"] < 1000}
+                out["native"]["realtime_gc_enabled"] = summary
+                say(f"cycle native real-time: median {summary['median_us']:.0f} us, p99 {summary['p99_us']:.0f} us, "
+                    f"max {summary['max_us']:.0f} us")
+            else:
+                out["native"]["realtime_error"] = "SCHED_FIFO not permitted (needs root or CAP_SYS_NICE)"
+        except Exception as exc:  # noqa: BLE001 - recorded, the other figures stand
+            out["native"]["realtime_error"] = f"{type(exc).__name__}: {exc}"
     if "gc_enabled" in out.get("native", {}):  # the capsules beside the default (convex), gc on
         say(f"cycle (native, capsules): {args.cycles} cycles, gc enabled")
         try:
