@@ -9,6 +9,7 @@ identified parameters, keep the tool on its axis.
 from __future__ import annotations
 
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -21,7 +22,9 @@ from leadthrough.sim.plant import Plant, PlantConfig
 
 from conftest import MY_ARM_URDF
 
-ARMS = bundled_robot_names()
+# the bundled arms, and two mobile manipulators' arms given as a user's robot files
+USER_ARMS = tuple(str(Path(__file__).parent / "data" / "robots" / f) for f in ("tiago_arm.toml", "tiago_pro_left.toml"))
+ARMS = [*bundled_robot_names(), *USER_ARMS]
 HOLD_SHARE = 0.10           # of each joint's effort limit
 HOLD_DEFLECTION = 1e-3      # [rad]
 OFF_AXIS = 1e-4             # [m]
@@ -35,7 +38,7 @@ TOOL_TURN = 0.05            # [deg]
 FORCE_RMS = 1.0             # [N]
 
 
-@pytest.fixture(scope="module", params=ARMS)
+@pytest.fixture(scope="module", params=ARMS, ids=lambda a: Path(a).stem)
 def arm(request):
     return load_robot(request.param)
 
