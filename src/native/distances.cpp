@@ -40,6 +40,13 @@ void DistanceQuery::finish() {
   for (int i = 0; i < k; ++i) {
     const double t = activation_distance + bodies[i].bound;
     threshold_sq_[i] = t * t;
+    // the vertices' box about the shape frame's origin (the middle of their bounding box); a
+    // body without vertices gets the cube about its bounding sphere (never tighter than it)
+    LinkBody& body = bodies[i];
+    if (body.vertices.rows() > 0)
+      body.half_extents = body.vertices.cwiseAbs().colwise().maxCoeff().transpose();
+    else
+      body.half_extents.setConstant(body.bound);
   }
   functors_.clear();
   functors_.reserve(K);
@@ -91,7 +98,7 @@ void DistanceQuery::evaluate() {
       }
       const int f = i * m + j;
       sq[f] = total;
-      computed[f] = total <= threshold_sq_[i];
+      computed[f] = total <= threshold_sq_[i] && (capsules || !(box_separation(i, j) > activation_distance));
     }
   }
   const double act = witnesses ? activation_distance : -kInf;
@@ -127,6 +134,39 @@ void DistanceQuery::evaluate() {
     const double t = ((p1[0] - c[0]) * z[0] + (p1[1] - c[1]) * z[1] + (p1[2] - c[2]) * z[2] + half) * inv_len;
     s[f] = t < 0.0 ? 0.0 : (t > 1.0 ? 1.0 : t);
   }
+}
+
+double DistanceQuery::box_separation(int i, int j) const {
+  // Separating axes (Gottschalk et al. 1996, OBBTree): along a unit axis L the two boxes are at
+  // least |L . t| - sum_l a_l |L . A_l| - sum_k b_k |L . B_k| apart (t between their centres,
+  // A_l, B_k their axes, a, b their half extents), a lower bound on the body-obstacle distance;
+  // the largest over the six face axes (as distances.py: _box_separation).
+  const pinocchio::SE3& M = placements[i];
+  const ObstacleShape& o = obstacles[j];
+  const Eigen::Vector3d& a = bodies[i].half_extents;
+  const Eigen::Vector3d& b = o.box_half;
+  const Eigen::Vector3d t = o.box_center - M.translation();
+  double c[3][3];  // |A_l . B_k|
+  for (int l = 0; l < 3; ++l)
+    for (int k2 = 0; k2 < 3; ++k2) {
+      double dot = 0.0;
+      for (int r = 0; r < 3; ++r) dot += M.rotation()(r, l) * o.box_rotation(r, k2);
+      c[l][k2] = std::abs(dot);
+    }
+  double best = -kInf;
+  for (int k2 = 0; k2 < 3; ++k2) {  // the obstacle's axes
+    double along = 0.0;
+    for (int r = 0; r < 3; ++r) along += t[r] * o.box_rotation(r, k2);
+    const double reach = a[0] * c[0][k2] + a[1] * c[1][k2] + a[2] * c[2][k2];
+    best = std::max(best, std::abs(along) - b[k2] - reach);
+  }
+  for (int l = 0; l < 3; ++l) {  // the body's axes
+    double along = 0.0;
+    for (int r = 0; r < 3; ++r) along += t[r] * M.rotation()(r, l);
+    const double reach = b[0] * c[l][0] + b[1] * c[l][1] + b[2] * c[l][2];
+    best = std::max(best, std::abs(along) - a[l] - reach);
+  }
+  return best;
 }
 
 void DistanceQuery::repair_normal(int i, int j, Eigen::Vector3d& n, double nn) const {

@@ -29,6 +29,8 @@ struct LinkBody {
   double inv_length = 0.0;  // [1/m] 1 / segment length (0 for a point-like segment)
   double bound = 0.0;       // [m] radius of a sphere about the shape frame's origin containing it
   RowMat3 vertices;         // [m] extreme points in the shape frame (convex bodies; empty otherwise)
+  Eigen::Vector3d half_extents = Eigen::Vector3d::Zero();  // [m] box about the shape frame's origin
+                                                           // containing the vertices (finish())
 };
 
 // One obstacle: coal geometry and placement, the oriented bounding box of the pre-filter, the
@@ -71,6 +73,10 @@ class DistanceQuery {
  private:
   void evaluate();
   void repair_normal(int i, int j, Eigen::Vector3d& n, double nn) const;
+
+  // the pre-filter's second bound (convex bodies): separation of the body's box and the
+  // obstacle's box along their six face axes
+  double box_separation(int i, int j) const;
 
   double tolerance_;
   Eigen::VectorXd threshold_sq_;

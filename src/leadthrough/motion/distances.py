@@ -32,7 +32,12 @@ length plus radius; a convex body: the origin of its shape frame, which is the m
 bounding box, and the farthest vertex) and ``B_obst`` an oriented box containing the obstacle
 (a box obstacle: itself). This lower-bounds the true distance and is much tighter than
 sphere–sphere for long or flat obstacles (a table, a wall), for the same handful of
-vectorised operations.
+vectorised operations. For convex bodies a second bound must pass too: the separation of the
+body's box (about its shape frame, containing its vertices) and the obstacle's box along their
+six face axes (:meth:`DistanceQuery._box_separation`), which drops the long hulls' pairs that
+the sphere lets through beyond the activation distance (~7 % of the coal calls of
+bench/cycle.py's session). Both bounds are lower bounds, so a pair within the activation
+distance is always computed: the rows do not change, only pairs farther than it are skipped.
 
 Coal's own normal and witness points are used as returned; only a degenerate normal
 (zero or non-finite, which coal does not return for the shapes used here) is replaced by the
@@ -194,6 +199,18 @@ class DistanceQuery:
         self._centers = np.zeros((k, 3))
         self._diff = np.zeros((k, m, 3))
         self._local = np.zeros((k, m, 3))
+        # the second bound's boxes (convex bodies): half extents of the vertices' box about the
+        # shape frame's origin (the middle of their bounding box), the cube about the bounding
+        # sphere for a body without vertices (never tighter than the sphere)
+        self._half_extents = np.array([np.abs(v).max(axis=0) if v is not None else np.full(3, r)
+                                       for v, r in zip(self._body_vertices, self._link_bound)],
+                                      dtype=float).reshape(-1, 3) if self.bodies else None
+        self._rotations = np.zeros((k, 3, 3))
+        self._cross = np.zeros((k, m, 3, 3))
+        self._along = np.zeros((k, m, 1, 3))
+        self._reach = np.zeros((k, m, 1, 3))
+        self._separation = np.zeros((k, m))
+        self._sep_body = np.zeros((k, m))
         self.out._sq = np.zeros((k, m))
         self.out._link_bound = self._link_bound
         self._data = None  # compute_at's Pinocchio data (convex), made on first use
@@ -246,6 +263,7 @@ class DistanceQuery:
         # long as ``gd`` lives; reading them costs no call into the bindings.
         self._placements = [gd.oMg[i] for i in range(k)]
         self._center_views = [placement.translation for placement in self._placements]
+        self._rotation_views = [placement.rotation for placement in self._placements]
         self._results = [gd.distanceResults[p] for p in range(k * m)]
         self._normal_views = [result.normal for result in self._results]
 
@@ -307,6 +325,8 @@ class DistanceQuery:
         sq = out._sq
         np.matmul(local.reshape(k, m, 1, 3), local.reshape(k, m, 3, 1), out=sq.reshape(k, m, 1, 1))
         active = np.less_equal(sq, self._threshold_sq, out=out.computed)
+        if self._half_extents is not None and self.activation_distance < math.inf:
+            active &= ~(self._box_separation(centers) > self.activation_distance)
         flat = np.flatnonzero(active).tolist()
         out.count = len(flat)
         if not flat:
@@ -347,6 +367,40 @@ class DistanceQuery:
             t = ((px - cx) * zx + (py - cy) * zy + (pz - cz) * zz + half) * inv_len
             s_flat[f] = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
         return out
+
+    def _box_separation(self, centers: np.ndarray) -> np.ndarray:
+        """[m] (k, m) a lower bound on every body–obstacle distance: the separation of the
+        body's box and the obstacle's bounding box along their six face axes (separating axes,
+        Gottschalk, Lin and Manocha 1996, "OBBTree", Sec. 4). Along a unit axis ``L`` the boxes
+        are at least ``|L . t| - sum_l a_l |L . A_l| - sum_k b_k |L . B_k|`` apart (``t`` from
+        the body's centre to the obstacle box's, ``A_l``, ``B_k`` their axes, ``a``, ``b``
+        their half extents [m]); the largest over the obstacle's and the body's axes (as
+        distances.cpp: box_separation)."""
+        rot = self._rotations
+        for i, view in enumerate(self._rotation_views):
+            rot[i] = view
+        k, m = self.k, self.m
+        a, b = self._half_extents, self._box_half
+        t = np.subtract(self._box_center[None, :, :], centers[:, None, :], out=self._diff)
+        cross = self._cross  # |A_l . B_k|, (k, m, 3 l, 3 k)
+        np.matmul(rot.transpose(0, 2, 1)[:, None], self._box_rotation[None], out=cross)
+        np.abs(cross, out=cross)
+        along, reach = self._along, self._reach
+        # the obstacle's axes: |t . B_k| - b_k - sum_l a_l |A_l . B_k|
+        np.matmul(t.reshape(k, m, 1, 3), self._box_rotation[None], out=along)
+        np.abs(along, out=along)
+        along -= b[None, :, None, :]
+        np.matmul(a[:, None, None, :], cross, out=reach)
+        along -= reach
+        sep = np.max(along.reshape(k, m, 3), axis=2, out=self._separation)
+        # the body's axes: |t . A_l| - a_l - sum_k b_k |A_l . B_k|
+        np.matmul(t.reshape(k, m, 1, 3), rot[:, None], out=along)
+        np.abs(along, out=along)
+        along -= a[:, None, None, :]
+        np.matmul(cross, b[None, :, :, None], out=reach.reshape(k, m, 3, 1))
+        along -= reach
+        np.maximum(sep, np.max(along.reshape(k, m, 3), axis=2, out=self._sep_body), out=sep)
+        return sep
 
     def support_points(self, pair: int, band: float, points: np.ndarray, heights: np.ndarray) -> int:
         """The vertices of a convex body that could take over as the witness: those within
