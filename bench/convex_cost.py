@@ -95,6 +95,7 @@ def replay(safety, q: np.ndarray, qd: np.ndarray) -> dict:
     pairs = np.zeros(n, dtype=np.int32)
     rows = np.zeros(n, dtype=np.int32)
     clock = time.perf_counter_ns
+    cpu0 = time.thread_time()
     for c in range(n):
         qc, qdc = q[c], qd[c]
         t0 = clock()
@@ -102,8 +103,9 @@ def replay(safety, q: np.ndarray, qd: np.ndarray) -> dict:
         times[c] = clock() - t0
         pairs[c] = core.pair_count
         rows[c] = core.count
+    cpu = (time.thread_time() - cpu0) / n * 1e6  # the loop's thread CPU time per update
     us = times * 1e-3
-    return {"updates": n, "median_us": round(float(np.median(us)), 2),
+    return {"updates": n, "loop_cpu_us_per_update": round(cpu, 2), "median_us": round(float(np.median(us)), 2),
             "p90_us": round(float(np.percentile(us, 90)), 2), "p99_us": round(float(np.percentile(us, 99)), 2),
             "max_us": round(float(us.max()), 2), "mean_us": round(float(us.mean()), 2),
             "pairs_median": int(np.median(pairs)), "pairs_max": int(pairs.max()),
