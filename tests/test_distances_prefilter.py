@@ -45,6 +45,11 @@ def test_box_separation_bounds_every_distance_and_skips_only_far_pairs(panda):
         out = filtered.compute_at(q)
         sep = filtered._box_separation(filtered._centers).copy()  # at this q's placements
         assert np.all(sep <= d + 1e-12), float(np.max(sep - d))  # a lower bound, penetration too
+        # separated boxes: at most dist(c_body, box_obstacle) - min(half extents), the reason
+        # the bound is evaluated only above (activation + min half extent)^2
+        apart = sep > 0.0
+        reach = np.sqrt(out._sq) - filtered._half_extents.min(axis=1)[:, None]
+        assert np.all(sep[apart] <= reach[apart] + 1e-12)
         within = d <= act
         assert np.all(out.computed[within])  # every pair within the activation distance
         # the same pairs from coal (warm-started from other histories: within its tolerance)

@@ -37,6 +37,7 @@ void DistanceQuery::finish() {
   centers_ = RowMat3::Zero(k, 3);
   // pair computed <=> dist(c_body, box_obstacle)^2 <= (activation + R_body)^2
   threshold_sq_.resize(k);
+  box_threshold_sq_.resize(k);
   for (int i = 0; i < k; ++i) {
     const double t = activation_distance + bodies[i].bound;
     threshold_sq_[i] = t * t;
@@ -47,6 +48,11 @@ void DistanceQuery::finish() {
       body.half_extents = body.vertices.cwiseAbs().colwise().maxCoeff().transpose();
     else
       body.half_extents.setConstant(body.bound);
+    // the box bound is at most dist(c_body, box_obstacle) - min(half extents) (a ball of that
+    // radius about the centre is inside the body's box): below this it cannot exceed the
+    // activation distance and is not evaluated
+    const double tb = activation_distance + body.half_extents.minCoeff();
+    box_threshold_sq_[i] = tb * tb;
   }
   functors_.clear();
   functors_.reserve(K);
@@ -98,7 +104,8 @@ void DistanceQuery::evaluate() {
       }
       const int f = i * m + j;
       sq[f] = total;
-      computed[f] = total <= threshold_sq_[i] && (capsules || !(box_separation(i, j) > activation_distance));
+      computed[f] = total <= threshold_sq_[i] &&
+                    (capsules || !(total > box_threshold_sq_[i] && box_separation(i, j) > activation_distance));
     }
   }
   const double act = witnesses ? activation_distance : -kInf;

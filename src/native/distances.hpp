@@ -80,6 +80,7 @@ class DistanceQuery {
 
   double tolerance_;
   Eigen::VectorXd threshold_sq_;
+  Eigen::VectorXd box_threshold_sq_;  // (activation + smallest half extent)^2: below, no box test
   RowMat3 centers_;
   std::vector<coal::ComputeDistance> functors_;
   std::vector<coal::DistanceRequest> requests_;

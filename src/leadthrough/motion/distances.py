@@ -205,6 +205,7 @@ class DistanceQuery:
         self._half_extents = np.array([np.abs(v).max(axis=0) if v is not None else np.full(3, r)
                                        for v, r in zip(self._body_vertices, self._link_bound)],
                                       dtype=float).reshape(-1, 3) if self.bodies else None
+        self._set_threshold()
         self._rotations = np.zeros((k, 3, 3))
         self._cross = np.zeros((k, m, 3, 3))
         self._along = np.zeros((k, m, 1, 3))
@@ -219,6 +220,12 @@ class DistanceQuery:
     def _set_threshold(self) -> None:
         # pair computed  <=>  dist(c_link, box_obst)^2 <= (act + R_link)^2   (no sqrt in the loop)
         self._threshold_sq = ((self.activation_distance + self._link_bound) ** 2)[:, None]
+        # the box bound is at most dist(c_body, box_obstacle) - min(half extents) (a ball of that
+        # radius about the centre is inside the body's box): only pairs above this can be
+        # skipped by it (distances.cpp evaluates it only for them)
+        half = getattr(self, "_half_extents", None)
+        self._box_threshold_sq = None if half is None else \
+            ((self.activation_distance + half.min(axis=1)) ** 2)[:, None]
 
     def set_activation_distance(self, value: float) -> None:
         """Change the pre-filter's activation distance [m] (set-up time, not the hot path)."""
@@ -326,7 +333,7 @@ class DistanceQuery:
         np.matmul(local.reshape(k, m, 1, 3), local.reshape(k, m, 3, 1), out=sq.reshape(k, m, 1, 1))
         active = np.less_equal(sq, self._threshold_sq, out=out.computed)
         if self._half_extents is not None and self.activation_distance < math.inf:
-            active &= ~(self._box_separation(centers) > self.activation_distance)
+            active &= ~((sq > self._box_threshold_sq) & (self._box_separation(centers) > self.activation_distance))
         flat = np.flatnonzero(active).tolist()
         out.count = len(flat)
         if not flat:
