@@ -206,6 +206,7 @@ class DistanceQuery:
                                        for v, r in zip(self._body_vertices, self._link_bound)],
                                       dtype=float).reshape(-1, 3) if self.bodies else None
         self._set_threshold()
+        self._box_candidates = np.zeros((k, m), dtype=bool)
         self._rotations = np.zeros((k, 3, 3))
         self._cross = np.zeros((k, m, 3, 3))
         self._along = np.zeros((k, m, 1, 3))
@@ -333,7 +334,10 @@ class DistanceQuery:
         np.matmul(local.reshape(k, m, 1, 3), local.reshape(k, m, 3, 1), out=sq.reshape(k, m, 1, 1))
         active = np.less_equal(sq, self._threshold_sq, out=out.computed)
         if self._half_extents is not None and self.activation_distance < math.inf:
-            active &= ~((sq > self._box_threshold_sq) & (self._box_separation(centers) > self.activation_distance))
+            candidates = np.greater(sq, self._box_threshold_sq, out=self._box_candidates)
+            candidates &= active
+            if candidates.any():
+                active &= ~(candidates & (self._box_separation(centers) > self.activation_distance))
         flat = np.flatnonzero(active).tolist()
         out.count = len(flat)
         if not flat:
