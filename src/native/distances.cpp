@@ -145,14 +145,15 @@ void DistanceQuery::evaluate() {
 
 double DistanceQuery::box_separation(int i, int j) const {
   // Separating axes (Gottschalk et al. 1996, OBBTree): along a unit axis L the two boxes are at
-  // least |L . t| - sum_l a_l |L . A_l| - sum_k b_k |L . B_k| apart (t between their centres,
+  // least |L . o - L . c| - sum_l a_l |L . A_l| - sum_k b_k |L . B_k| apart (o, c their centres,
   // A_l, B_k their axes, a, b their half extents), a lower bound on the body-obstacle distance;
   // the largest over the six face axes (as distances.py: _box_separation).
   const pinocchio::SE3& M = placements[i];
   const ObstacleShape& o = obstacles[j];
   const Eigen::Vector3d& a = bodies[i].half_extents;
   const Eigen::Vector3d& b = o.box_half;
-  const Eigen::Vector3d t = o.box_center - M.translation();
+  const Eigen::Vector3d& centre = M.translation();
+  const Eigen::Vector3d& box = o.box_center;
   double c[3][3];  // |A_l . B_k|
   for (int l = 0; l < 3; ++l)
     for (int k2 = 0; k2 < 3; ++k2) {
@@ -161,15 +162,23 @@ double DistanceQuery::box_separation(int i, int j) const {
       c[l][k2] = std::abs(dot);
     }
   double best = -kInf;
-  for (int k2 = 0; k2 < 3; ++k2) {  // the obstacle's axes
-    double along = 0.0;
-    for (int r = 0; r < 3; ++r) along += t[r] * o.box_rotation(r, k2);
+  for (int k2 = 0; k2 < 3; ++k2) {  // the obstacle's axes: |o . B_k - c . B_k| - b_k - ...
+    double ob = 0.0, cb = 0.0;
+    for (int r = 0; r < 3; ++r) {
+      ob += box[r] * o.box_rotation(r, k2);
+      cb += centre[r] * o.box_rotation(r, k2);
+    }
+    const double along = ob - cb;
     const double reach = a[0] * c[0][k2] + a[1] * c[1][k2] + a[2] * c[2][k2];
     best = std::max(best, std::abs(along) - b[k2] - reach);
   }
-  for (int l = 0; l < 3; ++l) {  // the body's axes
-    double along = 0.0;
-    for (int r = 0; r < 3; ++r) along += t[r] * M.rotation()(r, l);
+  for (int l = 0; l < 3; ++l) {  // the body's axes: |o . A_l - c . A_l| - a_l - ...
+    double oa = 0.0, ca = 0.0;
+    for (int r = 0; r < 3; ++r) {
+      oa += box[r] * M.rotation()(r, l);
+      ca += centre[r] * M.rotation()(r, l);
+    }
+    const double along = oa - ca;
     const double reach = b[0] * c[l][0] + b[1] * c[l][1] + b[2] * c[l][2];
     best = std::max(best, std::abs(along) - a[l] - reach);
   }

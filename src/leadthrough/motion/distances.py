@@ -207,12 +207,17 @@ class DistanceQuery:
                                       dtype=float).reshape(-1, 3) if self.bodies else None
         self._set_threshold()
         self._box_candidates = np.zeros((k, m), dtype=bool)
+        # the obstacles' box axes side by side (3, 3m), column (j, k): B_jk; and o_j . B_jk (m, 3)
+        self._box_axes = np.ascontiguousarray(self._box_rotation.transpose(1, 0, 2).reshape(3, 3 * m))
+        self._box_center_along = np.einsum("jr,jrk->jk", self._box_center, self._box_rotation).reshape(1, 3 * m)
+        self._box_half_flat = self._box_half.reshape(1, 3 * m)
+        if self._half_extents is not None:
+            self._half_flat = self._half_extents.reshape(3 * k, 1)
+        self._sum_rows = np.kron(np.eye(k), np.ones((1, 3)))       # (k, 3k): sums rows (i, l) over l
+        self._sum_columns = np.kron(np.eye(m), np.ones((3, 1)))    # (3m, m): sums columns (j, k) over k
+        self._own_rows = np.arange(3 * k)
+        self._own_body = np.repeat(np.arange(k), 3)                # row (i, l) -> body i
         self._rotations = np.zeros((k, 3, 3))
-        self._cross = np.zeros((k, m, 3, 3))
-        self._along = np.zeros((k, m, 1, 3))
-        self._reach = np.zeros((k, m, 1, 3))
-        self._separation = np.zeros((k, m))
-        self._sep_body = np.zeros((k, m))
         self.out._sq = np.zeros((k, m))
         self.out._link_bound = self._link_bound
         self._data = None  # compute_at's Pinocchio data (convex), made on first use
@@ -383,35 +388,28 @@ class DistanceQuery:
         """[m] (k, m) a lower bound on every body–obstacle distance: the separation of the
         body's box and the obstacle's bounding box along their six face axes (separating axes,
         Gottschalk, Lin and Manocha 1996, "OBBTree", Sec. 4). Along a unit axis ``L`` the boxes
-        are at least ``|L . t| - sum_l a_l |L . A_l| - sum_k b_k |L . B_k|`` apart (``t`` from
-        the body's centre to the obstacle box's, ``A_l``, ``B_k`` their axes, ``a``, ``b``
-        their half extents [m]); the largest over the obstacle's and the body's axes (as
-        distances.cpp: box_separation)."""
+        are at least ``|L . o - L . c| - sum_l a_l |L . A_l| - sum_k b_k |L . B_k|`` apart
+        (``c``, ``o`` the body's and the obstacle box's centres, ``A_l``, ``B_k`` their axes,
+        ``a``, ``b`` their half extents [m]); the largest over the obstacle's and the body's
+        axes (as distances.cpp: box_separation). Four 2-D products for all pairs at once."""
+        k, m = self.k, self.m
         rot = self._rotations
         for i, view in enumerate(self._rotation_views):
             rot[i] = view
-        k, m = self.k, self.m
-        a, b = self._half_extents, self._box_half
-        t = np.subtract(self._box_center[None, :, :], centers[:, None, :], out=self._diff)
-        cross = self._cross  # |A_l . B_k|, (k, m, 3 l, 3 k)
-        np.matmul(rot.transpose(0, 2, 1)[:, None], self._box_rotation[None], out=cross)
-        np.abs(cross, out=cross)
-        along, reach = self._along, self._reach
-        # the obstacle's axes: |t . B_k| - b_k - sum_l a_l |A_l . B_k|
-        np.matmul(t.reshape(k, m, 1, 3), self._box_rotation[None], out=along)
-        np.abs(along, out=along)
-        along -= b[None, :, None, :]
-        np.matmul(a[:, None, None, :], cross, out=reach)
-        along -= reach
-        sep = np.max(along.reshape(k, m, 3), axis=2, out=self._separation)
-        # the body's axes: |t . A_l| - a_l - sum_k b_k |A_l . B_k|
-        np.matmul(t.reshape(k, m, 1, 3), rot[:, None], out=along)
-        np.abs(along, out=along)
-        along -= a[:, None, None, :]
-        np.matmul(cross, b[None, :, :, None], out=reach.reshape(k, m, 3, 1))
-        along -= reach
-        np.maximum(sep, np.max(along.reshape(k, m, 3), axis=2, out=self._sep_body), out=sep)
-        return sep
+        axes = rot.transpose(0, 2, 1).reshape(3 * k, 3)  # row (i, l): the body axis A_il
+        cross = np.abs(axes @ self._box_axes)           # (3k, 3m): |A_il . B_jk|
+        # the obstacles' axes: |o_j . B_jk - c_i . B_jk| - b_jk - sum_l a_il |A_il . B_jk|
+        obstacle_axes = self._box_center_along - centers @ self._box_axes  # (k, 3m)
+        np.abs(obstacle_axes, out=obstacle_axes)
+        obstacle_axes -= self._box_half_flat
+        obstacle_axes -= self._sum_rows @ (cross * self._half_flat)        # sums over l
+        # the bodies' axes: |o_j . A_il - c_i . A_il| - a_il - sum_k b_jk |A_il . B_jk|
+        body_axes = axes @ self._box_center.T                             # (3k, m)
+        body_axes -= (axes @ centers.T)[self._own_rows, self._own_body][:, None]
+        np.abs(body_axes, out=body_axes)
+        body_axes -= self._half_flat
+        body_axes -= (cross * self._box_half_flat) @ self._sum_columns      # sums over k
+        return np.maximum(obstacle_axes.reshape(k, m, 3).max(axis=2), body_axes.reshape(k, 3, m).max(axis=1))
 
     def support_points(self, pair: int, band: float, points: np.ndarray, heights: np.ndarray) -> int:
         """The vertices of a convex body that could take over as the witness: those within
