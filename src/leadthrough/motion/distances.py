@@ -32,7 +32,12 @@ length plus radius; a convex body: the origin of its shape frame, which is the m
 bounding box, and the farthest vertex) and ``B_obst`` an oriented box containing the obstacle
 (a box obstacle: itself). This lower-bounds the true distance and is much tighter than
 sphere–sphere for long or flat obstacles (a table, a wall), for the same handful of
-vectorised operations.
+vectorised operations. For convex bodies a second bound must pass too: the separation of the
+body's box (about its shape frame, containing its vertices) and the obstacle's box along their
+six face axes (:meth:`DistanceQuery._box_separation`), which drops the long hulls' pairs that
+the sphere lets through beyond the activation distance (~7 % of the coal calls of
+bench/cycle.py's session). Both bounds are lower bounds, so a pair within the activation
+distance is always computed: the rows do not change, only pairs farther than it are skipped.
 
 Coal's own normal and witness points are used as returned; only a degenerate normal
 (zero or non-finite, which coal does not return for the shapes used here) is replaced by the
@@ -194,6 +199,25 @@ class DistanceQuery:
         self._centers = np.zeros((k, 3))
         self._diff = np.zeros((k, m, 3))
         self._local = np.zeros((k, m, 3))
+        # the second bound's boxes (convex bodies): half extents of the vertices' box about the
+        # shape frame's origin (the middle of their bounding box), the cube about the bounding
+        # sphere for a body without vertices (never tighter than the sphere)
+        self._half_extents = np.array([np.abs(v).max(axis=0) if v is not None else np.full(3, r)
+                                       for v, r in zip(self._body_vertices, self._link_bound)],
+                                      dtype=float).reshape(-1, 3) if self.bodies else None
+        self._set_threshold()
+        self._box_candidates = np.zeros((k, m), dtype=bool)
+        # the obstacles' box axes side by side (3, 3m), column (j, k): B_jk; and o_j . B_jk (m, 3)
+        self._box_axes = np.ascontiguousarray(self._box_rotation.transpose(1, 0, 2).reshape(3, 3 * m))
+        self._box_center_along = np.einsum("jr,jrk->jk", self._box_center, self._box_rotation).reshape(1, 3 * m)
+        self._box_half_flat = self._box_half.reshape(1, 3 * m)
+        if self._half_extents is not None:
+            self._half_flat = self._half_extents.reshape(3 * k, 1)
+        self._sum_rows = np.kron(np.eye(k), np.ones((1, 3)))       # (k, 3k): sums rows (i, l) over l
+        self._sum_columns = np.kron(np.eye(m), np.ones((3, 1)))    # (3m, m): sums columns (j, k) over k
+        self._own_rows = np.arange(3 * k)
+        self._own_body = np.repeat(np.arange(k), 3)                # row (i, l) -> body i
+        self._rotations = np.zeros((k, 3, 3))
         self.out._sq = np.zeros((k, m))
         self.out._link_bound = self._link_bound
         self._data = None  # compute_at's Pinocchio data (convex), made on first use
@@ -202,6 +226,12 @@ class DistanceQuery:
     def _set_threshold(self) -> None:
         # pair computed  <=>  dist(c_link, box_obst)^2 <= (act + R_link)^2   (no sqrt in the loop)
         self._threshold_sq = ((self.activation_distance + self._link_bound) ** 2)[:, None]
+        # the box bound is at most dist(c_body, box_obstacle) - min(half extents) (a ball of that
+        # radius about the centre is inside the body's box): only pairs above this can be
+        # skipped by it (distances.cpp evaluates it only for them)
+        half = getattr(self, "_half_extents", None)
+        self._box_threshold_sq = None if half is None else \
+            ((self.activation_distance + half.min(axis=1)) ** 2)[:, None]
 
     def set_activation_distance(self, value: float) -> None:
         """Change the pre-filter's activation distance [m] (set-up time, not the hot path)."""
@@ -246,6 +276,7 @@ class DistanceQuery:
         # long as ``gd`` lives; reading them costs no call into the bindings.
         self._placements = [gd.oMg[i] for i in range(k)]
         self._center_views = [placement.translation for placement in self._placements]
+        self._rotation_views = [placement.rotation for placement in self._placements]
         self._results = [gd.distanceResults[p] for p in range(k * m)]
         self._normal_views = [result.normal for result in self._results]
 
@@ -307,6 +338,11 @@ class DistanceQuery:
         sq = out._sq
         np.matmul(local.reshape(k, m, 1, 3), local.reshape(k, m, 3, 1), out=sq.reshape(k, m, 1, 1))
         active = np.less_equal(sq, self._threshold_sq, out=out.computed)
+        if self._half_extents is not None and self.activation_distance < math.inf:
+            candidates = np.greater(sq, self._box_threshold_sq, out=self._box_candidates)
+            candidates &= active
+            if candidates.any():
+                active &= ~(candidates & (self._box_separation(centers) > self.activation_distance))
         flat = np.flatnonzero(active).tolist()
         out.count = len(flat)
         if not flat:
@@ -347,6 +383,33 @@ class DistanceQuery:
             t = ((px - cx) * zx + (py - cy) * zy + (pz - cz) * zz + half) * inv_len
             s_flat[f] = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
         return out
+
+    def _box_separation(self, centers: np.ndarray) -> np.ndarray:
+        """[m] (k, m) a lower bound on every body–obstacle distance: the separation of the
+        body's box and the obstacle's bounding box along their six face axes (separating axes,
+        Gottschalk, Lin and Manocha 1996, "OBBTree", Sec. 4). Along a unit axis ``L`` the boxes
+        are at least ``|L . o - L . c| - sum_l a_l |L . A_l| - sum_k b_k |L . B_k|`` apart
+        (``c``, ``o`` the body's and the obstacle box's centres, ``A_l``, ``B_k`` their axes,
+        ``a``, ``b`` their half extents [m]); the largest over the obstacle's and the body's
+        axes (as distances.cpp: box_separation). Four 2-D products for all pairs at once."""
+        k, m = self.k, self.m
+        rot = self._rotations
+        for i, view in enumerate(self._rotation_views):
+            rot[i] = view
+        axes = rot.transpose(0, 2, 1).reshape(3 * k, 3)  # row (i, l): the body axis A_il
+        cross = np.abs(axes @ self._box_axes)           # (3k, 3m): |A_il . B_jk|
+        # the obstacles' axes: |o_j . B_jk - c_i . B_jk| - b_jk - sum_l a_il |A_il . B_jk|
+        obstacle_axes = self._box_center_along - centers @ self._box_axes  # (k, 3m)
+        np.abs(obstacle_axes, out=obstacle_axes)
+        obstacle_axes -= self._box_half_flat
+        obstacle_axes -= self._sum_rows @ (cross * self._half_flat)        # sums over l
+        # the bodies' axes: |o_j . A_il - c_i . A_il| - a_il - sum_k b_jk |A_il . B_jk|
+        body_axes = axes @ self._box_center.T                             # (3k, m)
+        body_axes -= (axes @ centers.T)[self._own_rows, self._own_body][:, None]
+        np.abs(body_axes, out=body_axes)
+        body_axes -= self._half_flat
+        body_axes -= (cross * self._box_half_flat) @ self._sum_columns      # sums over k
+        return np.maximum(obstacle_axes.reshape(k, m, 3).max(axis=2), body_axes.reshape(k, 3, m).max(axis=1))
 
     def support_points(self, pair: int, band: float, points: np.ndarray, heights: np.ndarray) -> int:
         """The vertices of a convex body that could take over as the witness: those within
