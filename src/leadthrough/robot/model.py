@@ -162,7 +162,8 @@ class RobotModel:
         self.home = _checks.frozen_array(np.zeros(self.n) if spec.home is None else
                                          _checks.vector("robot.home", spec.home, self.n))
         outside = np.flatnonzero((self.home < self.q_min) | (self.home > self.q_max))
-        if outside.size:
+        self._home_inside = not outside.size  # (a robot given no home may have 0 outside its limits)
+        if outside.size and spec.home is not None:
             j = outside[0]
             raise ConfigError("robot.home", self.home.tolist(), f"joint {self.joint_names[j]} = {self.home[j]:g} rad "
                               f"is outside [{self.q_min[j]:g}, {self.q_max[j]:g}]")
@@ -206,7 +207,11 @@ class RobotModel:
     def _check_holds_itself(self) -> None:
         """Every joint holds the arm against gravity at the home pose within HOLDING_SHARE of
         its effort limit: an arm that needs (nearly) all of it only to stand (a URDF that leaves
-        out a gravity spring, e.g. Baxter's shoulder: 92 %) gives way to any push and falls."""
+        out a gravity spring, e.g. Baxter's shoulder: 92 %) gives way to any push and falls.
+        Not checked for a robot given no home whose zero pose lies outside its limits (a real
+        robot's session starts where it is measured)."""
+        if not self._home_inside:
+            return
         g = np.abs(self.gravity(self.home))
         share = g / self.tau_max
         j = int(np.argmax(share))
