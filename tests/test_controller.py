@@ -168,13 +168,14 @@ def test_non_finite_references_stop_and_hold_where_the_robot_is(panda):
     assert "rows_unavailable" in kinds and "references_non_finite" in kinds
 
 
-def _first_axis_cycle(panda, backend, joint_offset, cycles=600):
+def _first_axis_cycle(panda, backend, joint_offset, joint_speed=0.0, cycles=600):
     ctrl = LeadThroughController(panda, ControllerConfig(backend=backend), friction="none")
     ctrl.reset(panda.home)
     meas = Measurement.zeros(panda.n)
     q = np.array(panda.home, dtype=float)
-    q[0] += joint_offset  # the measured robot stands beside its reference (a servo's lag)
+    q[0] += joint_offset  # the measured robot stands beside its reference (a servo's lag) ...
     meas.q[:] = q
+    meas.qd[0] = joint_speed  # ... and still moves (catching up), or keeps still
     meas.tau[:] = panda.gravity(q) - panda.tcp_jacobian(q).T @ np.r_[15.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     for k in range(cycles):
         meas.t = k * ctrl.dt
@@ -185,20 +186,24 @@ def _first_axis_cycle(panda, backend, joint_offset, cycles=600):
 
 @pytest.mark.parametrize("backend", ["python", "native"])
 def test_a_new_axis_waits_for_the_robot_to_settle_on_its_reference(panda, backend):
-    """The axis line starts at the commanded pose: a robot standing beside it (here joint 1
-    off its reference) would catch up across the line. Within half the off-axis tolerances
-    the axis is taken at once; beyond them it waits until SETTLE_WAIT after the majority."""
+    """The axis line starts at the commanded pose: a robot beside it that still moves (catching
+    up after a lag) would cross the line. Within half the off-axis tolerances, or standing still
+    (a steady offset, as a real servo keeps), the axis is taken at once; beside the pose and
+    moving, Stop waits SETTLE_WAIT after the majority and then takes it."""
     from leadthrough.controller.controller import SETTLE_ANGLE, SETTLE_POSITION, SETTLE_WAIT
 
     J = panda.tcp_jacobian(np.array(panda.home, dtype=float))
     reach, turn = float(np.linalg.norm(J[:3, 0])), float(np.linalg.norm(J[3:, 0]))
     near = 0.25 * min(SETTLE_POSITION / reach, SETTLE_ANGLE / turn)
     far = 4.0 * SETTLE_POSITION / reach
+    moving = 4.0 * MotionConfig().rest_speed / reach  # [rad/s]: 4 mm/s at the TCP
     wait = round(SETTLE_WAIT / ControllerConfig().dt)
     on = _first_axis_cycle(panda, backend, 0.0)
     assert on is not None and on > 10
     assert _first_axis_cycle(panda, backend, near) == on
-    assert _first_axis_cycle(panda, backend, far) - on in (wait, wait + 1)
+    assert _first_axis_cycle(panda, backend, far) == on          # still: a steady offset
+    assert _first_axis_cycle(panda, backend, near, moving) == on
+    assert _first_axis_cycle(panda, backend, far, moving) - on in (wait, wait + 1)
 
 
 def test_a_shoulder_that_lagged_at_its_effort_limit_settles_before_the_next_axis():

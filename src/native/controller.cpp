@@ -115,10 +115,12 @@ void Controller::run(Clock::time_point start, int outcome, const Sample& arrived
     note_changes(m, rest);
     // a new axis only from an estimate that sees every direction (controller.py)
     bool ready = rest && !(blocks.observer->status & OBSERVER_DAMPED);
-    if (ready && majority != NO_AXIS && blocks.fsm->state == STOP)
-      ready = settled(m, t_now);
-    else
-      unsettled_since = std::numeric_limits<double>::quiet_NaN();
+    if (blocks.fsm->state != STOP) {
+      unsettled_since = still_since = std::numeric_limits<double>::quiet_NaN();
+    } else {
+      const bool is_still = still(m, t_now);
+      if (ready && majority != NO_AXIS) ready = settled(m, t_now, is_still);
+    }
     state = blocks.fsm->update(en, m.orientation, majority, ready, t_now,
                                en == m.enabled ? ENABLE_RELEASED : SUPERVISOR);
     t3 = Clock::now();
@@ -238,8 +240,24 @@ void Controller::note_changes(const Sample& m, bool rest) {  // _note_changes
   was_orientation = m.orientation;
 }
 
-// _settled: J (q_ref - q) within kSettlePosition, kSettleAngle, or a majority waited kSettleWait
-bool Controller::settled(const Sample& m, double t) {
+// _still: the measured TCP twist J qd below both rest speeds for kSettleStill
+bool Controller::still(const Sample& m, double t) {
+  const auto& J = blocks.stage->blocks.kin->J;
+  for (int i = 0; i < 6; ++i) {
+    double sum = 0.0;
+    for (int j = 0; j < n; ++j) sum += J(i, j) * m.qd[j];
+    settle_error_[i] = sum;
+  }
+  if (!(norm3(settle_error_) < rest_speed_[0] && norm3(settle_error_ + 3) < rest_speed_[1])) {
+    still_since = std::numeric_limits<double>::quiet_NaN();
+    return false;
+  }
+  if (std::isnan(still_since)) still_since = t;
+  return t - still_since >= kSettleStill;
+}
+
+// _settled: J (q_ref - q) within kSettlePosition, kSettleAngle, or still, or Stop waited kSettleWait
+bool Controller::settled(const Sample& m, double t, bool is_still) {
   const auto& J = blocks.stage->blocks.kin->J;
   const double* q_ref = blocks.stage->blocks.references->q.data();
   for (int j = 0; j < n; ++j) settle_dq_[j] = q_ref[j] - m.q[j];
@@ -248,7 +266,7 @@ bool Controller::settled(const Sample& m, double t) {
     for (int j = 0; j < n; ++j) sum += J(i, j) * settle_dq_[j];
     settle_error_[i] = sum;
   }
-  if (norm3(settle_error_) < kSettlePosition && norm3(settle_error_ + 3) < kSettleAngle) {
+  if (is_still || (norm3(settle_error_) < kSettlePosition && norm3(settle_error_ + 3) < kSettleAngle)) {
     unsettled_since = std::numeric_limits<double>::quiet_NaN();
     return true;
   }
