@@ -118,6 +118,7 @@ int SafetyConstraints::update(const double* q, const double* qd) {
       const int got = query.support_points(sel_[r], support_band_, points_.row(row).data(), heights_.data() + row);
       for (int e = row; e < row + got; ++e) {
         normals_.row(e) = normals_.row(r);
+        heights_[e] = heights_[r];  // the witness's room (SafetyConstraints._damper_convex)
         row_body_[e] = row_body_[r];
         obstacle[e] = obstacle[r];
         distance[e] = distance[r];

@@ -79,7 +79,6 @@ __all__ = ["ACTIVATION_SPEED", "DEFAULT_FORMULATION", "FORMULATIONS", "LINK_GEOM
 
 FORMULATIONS = OBSTACLE_FORMULATIONS
 SUPPORT_BAND = 0.005  # [m] at least: near vertices of convex bodies (see SafetyConstraints._damper_convex)
-SUPPORT_ROOM = 0.01  # [m] pairs with less room than this to the clearance (+ margin) get vertex rows
 DEFAULT_FORMULATION = "damper"
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -193,9 +192,10 @@ class SafetyConstraints:
                        else _checks.non_negative("margin", margin))
         self._clear = self.clearance + self.margin  # what the rows keep
         # convex bodies: vertices this close to the obstacle's supporting plane get rows too,
-        # for pairs closer than this to the clearance
+        # for pairs closer than _support_below [m]: every pair with rows (see _damper_convex;
+        # the native rows take the same bound)
         self.support_band = max(SUPPORT_BAND, self.margin)
-        self._support_below = self._clear + SUPPORT_ROOM
+        self._support_below = math.inf
         if activation_distance is None:
             activation_distance = default_activation_distance(self.clearance, self.braking_time,
                                                               self.dt, self.margin)
@@ -346,7 +346,7 @@ class SafetyConstraints:
         lower bound of that end's capsule-surface distance, as a convex body's vertex rows),
         if ``h`` is within the activation distance: like a pair's own row, an end's row
         appears where it allows every point speed up to ``ACTIVATION_SPEED``. (Ends added
-        only for pairs within ``SUPPORT_ROOM`` of the clearance appeared already violated,
+        only for pairs within 1 cm of the clearance appeared already violated,
         their end approaching at 7.8 cm/s where the damper allowed 5: seed 10107 ur10.)
 
         A segment parallel to a face or an edge (the xarm7's link 6 along a box edge, the
@@ -398,15 +398,29 @@ class SafetyConstraints:
         return row
 
     def _damper_convex(self, dist: PairDistances, sel, links, obst, qd, data) -> int:
-        """Damper rows for convex bodies: one at each pair's witness and, for pairs within
-        ``SUPPORT_ROOM`` of the clearance (+ margin), one at each vertex that could take over as
-        the witness (within ``support_band`` of the obstacle's supporting plane,
-        :meth:`DistanceQuery.support_points`), all from the joint Jacobians.
+        """Damper rows for convex bodies: one at each pair's witness and, for every pair with
+        rows, one at each vertex that could take over as the witness (within ``support_band`` of
+        the obstacle's supporting plane, :meth:`DistanceQuery.support_points`), all from the
+        joint Jacobians, every vertex row with the witness's room ``max(0, d - clearance -
+        margin)``.
 
         A single witness row lets a flat face pivot about the witness, and the next cycle's
         witness (the face's other corner) then has approached: the rows flip from corner to
         corner, and in closed loop the distance ratchets below the clearance or the QP turns
-        infeasible. The vertex rows bound every near corner's approach to the plane."""
+        infeasible. The vertex rows bound every near corner's approach to the plane.
+
+        The witness's room, not the vertex's own height: a row's rate ``n . v_p = n . v_o +
+        (p x n) . omega`` is affine in the point's position along the plane (its component
+        along n drops out), so with one room for all of them the rows bound the approach of
+        every point of the body whose projection lies in the hull of the rows' points, the
+        vertices between the kept extremes too. A curved hull (the Panda's link 3, the xArm7's
+        link 4) has vertices between the witness and the extremes that lie lower than the
+        chords, so with each row's own height their rate was bounded by nothing: the witness
+        or an extreme jumped to such a vertex and its row's right side fell by 2.4-2.6 mm in one
+        cycle (campaign seeds 10761 panda, 10422 xarm7; braking, then 64 relaxed cycles).
+        Every pair with rows, not only those within 1 cm of the clearance: rows switched on
+        there appeared violated (10734 xarm7, 10977 and 10593 panda); at the activation
+        distance a row allows every point speed up to ``ACTIVATION_SPEED``."""
         query = self.query
         points, normals, heights, body = self._points, self._normals, self._heights, self._row_body
         P = sel.size
@@ -417,12 +431,13 @@ class SafetyConstraints:
         self._obstacle[:P] = obst
         self._distance[:P] = heights[:P]
         row = P
-        # pairs about to bind: their near vertices too
+        # their near vertices too, at the witness's room
         for r in np.flatnonzero(heights[:P] < self._support_below).tolist():
             count = query.support_points(int(sel[r]), self.support_band, points[row:], heights[row:])
             if count:
                 end = row + count
                 normals[row:end] = normals[r]
+                heights[row:end] = heights[r]
                 body[row:end] = body[r]
                 self._obstacle[row:end] = self._obstacle[r]
                 self._distance[row:end] = self._distance[r]
