@@ -79,6 +79,9 @@ __all__ = ["ACTIVATION_SPEED", "DEFAULT_FORMULATION", "FORMULATIONS", "LINK_GEOM
 
 FORMULATIONS = OBSTACLE_FORMULATIONS
 SUPPORT_BAND = 0.005  # [m] at least: near vertices of convex bodies (see SafetyConstraints._damper_convex)
+# [m/s] a convex body's near-vertex rows switch on where they allow every point speed up to this
+# (T_s SUPPORT_SPEED from clearance + margin, see SafetyConstraints._damper_convex)
+SUPPORT_SPEED = 0.25
 DEFAULT_FORMULATION = "damper"
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -192,10 +195,10 @@ class SafetyConstraints:
                        else _checks.non_negative("margin", margin))
         self._clear = self.clearance + self.margin  # what the rows keep
         # convex bodies: vertices this close to the obstacle's supporting plane get rows too,
-        # for pairs closer than _support_below [m]: every pair with rows (see _damper_convex;
-        # the native rows take the same bound)
+        # for pairs closer than _support_below [m] (see _damper_convex; the native rows take
+        # the same bound)
         self.support_band = max(SUPPORT_BAND, self.margin)
-        self._support_below = math.inf
+        self._support_below = self._clear + self.braking_time * SUPPORT_SPEED
         if activation_distance is None:
             activation_distance = default_activation_distance(self.clearance, self.braking_time,
                                                               self.dt, self.margin)
@@ -398,8 +401,8 @@ class SafetyConstraints:
         return row
 
     def _damper_convex(self, dist: PairDistances, sel, links, obst, qd, data) -> int:
-        """Damper rows for convex bodies: one at each pair's witness and, for every pair with
-        rows, one at each vertex that could take over as the witness (within ``support_band`` of
+        """Damper rows for convex bodies: one at each pair's witness and, for pairs within
+        ``braking_time * SUPPORT_SPEED`` of the clearance (+ margin), one at each vertex that could take over as the witness (within ``support_band`` of
         the obstacle's supporting plane, :meth:`DistanceQuery.support_points`), all from the
         joint Jacobians, every vertex row with the witness's room ``max(0, d - clearance -
         margin)``.
@@ -418,9 +421,13 @@ class SafetyConstraints:
         chords, so with each row's own height their rate was bounded by nothing: the witness
         or an extreme jumped to such a vertex and its row's right side fell by 2.4-2.6 mm in one
         cycle (campaign seeds 10761 panda, 10422 xarm7; braking, then 64 relaxed cycles).
-        Every pair with rows, not only those within 1 cm of the clearance: rows switched on
-        there appeared violated (10734 xarm7, 10977 and 10593 panda); at the activation
-        distance a row allows every point speed up to ``ACTIVATION_SPEED``."""
+        Switched on ``T_s SUPPORT_SPEED`` (5 cm at T_s = 0.2 s) from the clearance, where
+        they allow every point speed up to ``SUPPORT_SPEED`` (the tool's speed limit in the
+        examples), not 1 cm: rows switched on there appeared violated (10734 xarm7, 10977 and
+        10593 panda). (Every pair with rows, out to the activation distance, did as well on
+        these seeds for twice the rows' cost, and put a pair of the native-equivalence seed
+        1501 at the switch where its near vertices, picked along tangents whose sign follows
+        the rounding of a normal's z = 1e-16, differ between the back ends.)"""
         query = self.query
         points, normals, heights, body = self._points, self._normals, self._heights, self._row_body
         P = sel.size
@@ -431,7 +438,7 @@ class SafetyConstraints:
         self._obstacle[:P] = obst
         self._distance[:P] = heights[:P]
         row = P
-        # their near vertices too, at the witness's room
+        # pairs about to bind: their near vertices too, at the witness's room
         for r in np.flatnonzero(heights[:P] < self._support_below).tolist():
             count = query.support_points(int(sel[r]), self.support_band, points[row:], heights[row:])
             if count:
