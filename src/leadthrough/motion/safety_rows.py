@@ -82,6 +82,9 @@ SUPPORT_BAND = 0.005  # [m] at least: near vertices of convex bodies (see Safety
 # [m/s] a convex body's near-vertex rows switch on where they allow every point speed up to this
 # (T_s SUPPORT_SPEED from clearance + margin, see SafetyConstraints._damper_convex)
 SUPPORT_SPEED = 0.25
+# share of the excess of a row's approach rate over its room it may keep for one more cycle,
+# within its own room (a vertex that just took over, see SafetyConstraints._point_rows)
+TAKEOVER_HOLD = 0.8
 DEFAULT_FORMULATION = "damper"
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -252,6 +255,8 @@ class SafetyConstraints:
         self._points = np.zeros((rows_max, 3))   # convex rows: the point, its normal, its height
         self._normals = np.zeros((rows_max, 3))
         self._heights = np.zeros(rows_max)
+        self._own = np.zeros(rows_max)        # each row's own height: the ceiling of its room
+        self._held = np.zeros(rows_max)
         self._row_body = np.zeros(rows_max, dtype=int)
         self._nw = np.zeros((rows_max, 3))      # p x n per row
         self._cw = np.zeros((rows_max, n))      # scratch for (p x n) . J_w
@@ -397,6 +402,7 @@ class SafetyConstraints:
                     self._distance[row] = d
                     self._end[row] = e
                     row += 1
+        self._own[:row] = self._heights[:row]
         self._point_rows(row, qd, data)
         return row
 
@@ -437,6 +443,7 @@ class SafetyConstraints:
         body[:P] = links
         self._obstacle[:P] = obst
         self._distance[:P] = heights[:P]
+        self._own[:P] = heights[:P]
         row = P
         # pairs about to bind: their near vertices too, at the witness's room
         for r in np.flatnonzero(heights[:P] < self._support_below).tolist():
@@ -444,6 +451,7 @@ class SafetyConstraints:
             if count:
                 end = row + count
                 normals[row:end] = normals[r]
+                self._own[row:end] = heights[row:end]
                 heights[row:end] = heights[r]
                 body[row:end] = body[r]
                 self._obstacle[row:end] = self._obstacle[r]
@@ -498,8 +506,22 @@ class SafetyConstraints:
         np.negative(depth, out=rhs)
         np.maximum(rhs, 0.0, out=rhs)
         np.maximum(depth, 0.0, out=depth)
-        np.dot(c, qd, out=self._b[:P])
-        np.subtract(rhs, self._b[:P], out=self._b[:P])
+        cq = self._b[:P]
+        np.dot(c, qd, out=cq)
+        # a vertex row whose point approaches faster than the witness's room allows (it just
+        # took over as an extreme) keeps TAKEOVER_HOLD of the excess for a cycle, within its
+        # own height's room: room = min(own, room + TAKEOVER_HOLD max(0, T_s c qd - room));
+        # the witness's and the capsules' rows have own = room (unchanged)
+        held = self._held[:P]
+        np.subtract(cq, rhs, out=held)
+        np.maximum(held, 0.0, out=held)
+        held *= TAKEOVER_HOLD
+        held += rhs
+        own = self._own[:P]
+        np.subtract(own, self._clear, out=own)
+        np.maximum(own, 0.0, out=own)
+        np.minimum(held, own, out=rhs)
+        np.subtract(rhs, cq, out=self._b[:P])
         c *= self.dt
         self._link[:P] = self._row_body[:P]
 
