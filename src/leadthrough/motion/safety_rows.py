@@ -433,7 +433,12 @@ class SafetyConstraints:
         10593 panda). (Every pair with rows, out to the activation distance, did as well on
         these seeds for twice the rows' cost, and put a pair of the native-equivalence seed
         1501 at the switch where its near vertices, picked along tangents whose sign follows
-        the rounding of a normal's z = 1e-16, differ between the back ends.)"""
+        the rounding of a normal's z = 1e-16, differ between the back ends.)
+
+        An extreme replaced as the plane turns can lie outside the last cycle's rows' hull and
+        approach faster than the witness's room allows (10033 panda: 15 off-axis cycles, 2
+        relaxed): :meth:`_point_rows` lets such a row keep ``TAKEOVER_HOLD`` of its excess for
+        a cycle, within its own height's room (``_own``)."""
         query = self.query
         points, normals, heights, body = self._points, self._normals, self._heights, self._row_body
         P = sel.size
