@@ -22,7 +22,7 @@ Two causes, each with a test that fails without its fix:
 * on convex link geometry, a curved hull's vertices between the witness and the kept extremes
   of its near-vertex rows were bounded by no row, and rows switched on 1 cm from the clearance
   appeared violated (seeds 10422, 10593, 10734, 10761, 10977): near-vertex rows now switch on
-  5 cm from the clearance, each at the witness's room; a vertex that takes over approaching
+  8 cm from the clearance, each at the witness's room; a vertex that takes over approaching
   faster than that keeps 0.8 of the excess for a cycle, within its own room (10033, 10110).
 """
 
@@ -270,7 +270,7 @@ def test_the_axis_brakes_as_fast_as_a_row_with_room_shrinks(seed):
 # 2.4-2.6 mm in one cycle (10761 panda: braking, then 64 relaxed cycles, 57 off-axis; 10422
 # xarm7: 40 off-axis, 1 fallback). The others had vertex rows switched on 1 cm from the
 # clearance already violated (10734 xarm7: 73 off-axis, 3 fallbacks; 10977 panda: 35, 2; 10593
-# panda: 27, 1). Now they switch on 5 cm from the clearance, each at the witness's room.
+# panda: 27, 1). Now they switch on 8 cm from the clearance, each at the witness's room.
 VERTEX_SEEDS = {10422: "xarm7", 10593: "panda", 10734: "xarm7", 10761: "panda", 10977: "panda"}
 
 

@@ -81,7 +81,7 @@ FORMULATIONS = OBSTACLE_FORMULATIONS
 SUPPORT_BAND = 0.005  # [m] at least: near vertices of convex bodies (see SafetyConstraints._damper_convex)
 # [m/s] a convex body's near-vertex rows switch on where they allow every point speed up to this
 # (T_s SUPPORT_SPEED from clearance + margin, see SafetyConstraints._damper_convex)
-SUPPORT_SPEED = 0.25
+SUPPORT_SPEED = 0.4
 # share of the excess of a row's approach rate over its room it may keep for one more cycle,
 # within its own room (a vertex that just took over, see SafetyConstraints._point_rows)
 TAKEOVER_HOLD = 0.8
@@ -408,10 +408,10 @@ class SafetyConstraints:
 
     def _damper_convex(self, dist: PairDistances, sel, links, obst, qd, data) -> int:
         """Damper rows for convex bodies: one at each pair's witness and, for pairs within
-        ``braking_time * SUPPORT_SPEED`` of the clearance (+ margin), one at each vertex that could take over as the witness (within ``support_band`` of
-        the obstacle's supporting plane, :meth:`DistanceQuery.support_points`), all from the
-        joint Jacobians, every vertex row with the witness's room ``max(0, d - clearance -
-        margin)``.
+        ``braking_time * SUPPORT_SPEED`` of the clearance (+ margin), one at each vertex that
+        could take over as the witness (within ``support_band`` of the obstacle's supporting
+        plane, :meth:`DistanceQuery.support_points`), all from the joint Jacobians, every
+        vertex row with the witness's room ``max(0, d - clearance - margin)``.
 
         A single witness row lets a flat face pivot about the witness, and the next cycle's
         witness (the face's other corner) then has approached: the rows flip from corner to
@@ -427,13 +427,15 @@ class SafetyConstraints:
         chords, so with each row's own height their rate was bounded by nothing: the witness
         or an extreme jumped to such a vertex and its row's right side fell by 2.4-2.6 mm in one
         cycle (campaign seeds 10761 panda, 10422 xarm7; braking, then 64 relaxed cycles).
-        Switched on ``T_s SUPPORT_SPEED`` (5 cm at T_s = 0.2 s) from the clearance, where
-        they allow every point speed up to ``SUPPORT_SPEED`` (the tool's speed limit in the
-        examples), not 1 cm: rows switched on there appeared violated (10734 xarm7, 10977 and
-        10593 panda). (Every pair with rows, out to the activation distance, did as well on
-        these seeds for twice the rows' cost, and put a pair of the native-equivalence seed
-        1501 at the switch where its near vertices, picked along tangents whose sign follows
-        the rounding of a normal's z = 1e-16, differ between the back ends.)
+        Switched on ``T_s SUPPORT_SPEED`` (8 cm at T_s = 0.2 s) from the clearance, where
+        they allow every point speed up to ``SUPPORT_SPEED``, not 1 cm: rows switched on
+        there appeared violated (10734 xarm7, 10977 and 10593 panda). At 0.25 m/s (the tool's
+        speed limit in the examples) a UR5 upper-arm vertex approached at 0.246 m/s as its
+        rows switched on and the axis cap's braking met them (10957: 2 relaxed cycles). Every
+        pair with rows, out to the activation distance, doubled the rows' cost and put a
+        pair of the native-equivalence seed 1501 at the switch where its near vertices,
+        picked along tangents whose sign follows the rounding of a normal's z = 1e-16, differ
+        between the back ends (a tie of ``DistanceQuery.support_points``).
 
         An extreme replaced as the plane turns can lie outside the last cycle's rows' hull and
         approach faster than the witness's room allows (10033 panda: 15 off-axis cycles, 2
