@@ -13,6 +13,7 @@ namespace leadthrough {
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kTakeoverHold = 0.8;  // TAKEOVER_HOLD (motion/safety_rows.py)
+constexpr double kVertexLiftShare = 0.7;  // VERTEX_LIFT_SHARE (motion/safety_rows.py)
 inline Eigen::Vector3d cross(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {  // as _cross
   return Eigen::Vector3d(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]);
 }
@@ -121,7 +122,7 @@ int SafetyConstraints::update(const double* q, const double* qd) {
       for (int e = row; e < row + got; ++e) {
         normals_.row(e) = normals_.row(r);
         own_[e] = heights_[e];
-        heights_[e] = heights_[r];  // the witness's room (SafetyConstraints._damper_convex)
+        heights_[e] = (heights_[e] - heights_[r]) * kVertexLiftShare + heights_[r];  // _damper_convex
         row_body_[e] = row_body_[r];
         obstacle[e] = obstacle[r];
         distance[e] = distance[r];

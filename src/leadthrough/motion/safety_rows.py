@@ -85,6 +85,9 @@ SUPPORT_SPEED = 0.4
 # share of the excess of a row's approach rate over its room it may keep for one more cycle,
 # within its own room (a vertex that just took over, see SafetyConstraints._point_rows)
 TAKEOVER_HOLD = 0.8
+# a near-vertex row's room: the witness's plus this share of the vertex's height above it
+# (SafetyConstraints._damper_convex)
+VERTEX_LIFT_SHARE = 0.7
 DEFAULT_FORMULATION = "damper"
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -411,22 +414,30 @@ class SafetyConstraints:
         ``braking_time * SUPPORT_SPEED`` of the clearance (+ margin), one at each vertex that
         could take over as the witness (within ``support_band`` of the obstacle's supporting
         plane, :meth:`DistanceQuery.support_points`), all from the joint Jacobians, every
-        vertex row with the witness's room ``max(0, d - clearance - margin)``.
+        vertex row with the room of the height ``d + VERTEX_LIFT_SHARE (h - d)``, between the
+        witness's ``d`` and its own ``h``.
 
         A single witness row lets a flat face pivot about the witness, and the next cycle's
         witness (the face's other corner) then has approached: the rows flip from corner to
         corner, and in closed loop the distance ratchets below the clearance or the QP turns
         infeasible. The vertex rows bound every near corner's approach to the plane.
 
-        The witness's room, not the vertex's own height: a row's rate ``n . v_p = n . v_o +
-        (p x n) . omega`` is affine in the point's position along the plane (its component
-        along n drops out), so with one room for all of them the rows bound the approach of
-        every point of the body whose projection lies in the hull of the rows' points, the
-        vertices between the kept extremes too. A curved hull (the Panda's link 3, the xArm7's
-        link 4) has vertices between the witness and the extremes that lie lower than the
-        chords, so with each row's own height their rate was bounded by nothing: the witness
-        or an extreme jumped to such a vertex and its row's right side fell by 2.4-2.6 mm in one
-        cycle (campaign seeds 10761 panda, 10422 xarm7; braking, then 64 relaxed cycles).
+        Not the vertex's own height: a row's rate ``n . v_p = n . v_o + (p x n) . omega`` is
+        affine in the point's position along the plane (its component along n drops out), so
+        with the witness's room for all of them the rows would bound the approach of every
+        point of the body whose projection lies in the hull of the rows' points. A curved hull
+        (the Panda's link 3, the xArm7's link 4) has vertices between the witness and the
+        extremes that lie lower than the chords, so with each row's own height their rate was
+        bounded by nothing: the witness or an extreme jumped to such a vertex and its row's
+        right side fell by 2.4-2.6 mm in one cycle (campaign seeds 10761 panda, 10422 xarm7;
+        braking, then 64 relaxed cycles). With a share g of the height above the witness, a
+        vertex at x of the way to an extreme H above the witness (height H x^2 on a quadratic
+        hull) is left at most g^2 H / 4 short (0.6 mm for g = 0.7, H = 5 mm; a sharper hull
+        can leave more: the jumps above were 2.4-2.6 mm with g = 1).
+        The witness's room itself (g = 0) blocked the slide along a face of
+        ``tests/test_motion_stage.py`` (25 relaxed cycles: a face tilted by a few mm could not
+        turn) and the elbow's way round the box there (3.5 mm of the 10); g = 0.6 still left
+        the elbow at 9.2 mm.
         Switched on ``T_s SUPPORT_SPEED`` (8 cm at T_s = 0.2 s) from the clearance, where
         they allow every point speed up to ``SUPPORT_SPEED``, not 1 cm: rows switched on
         there appeared violated (10734 xarm7, 10977 and 10593 panda). At 0.25 m/s (the tool's
@@ -438,7 +449,7 @@ class SafetyConstraints:
         between the back ends (a tie of ``DistanceQuery.support_points``).
 
         An extreme replaced as the plane turns can lie outside the last cycle's rows' hull and
-        approach faster than the witness's room allows (10033 panda: 15 off-axis cycles, 2
+        approach faster than its row's room allows (10033 panda: 15 off-axis cycles, 2
         relaxed): :meth:`_point_rows` lets such a row keep ``TAKEOVER_HOLD`` of its excess for
         a cycle, within its own height's room (``_own``)."""
         query = self.query
@@ -452,14 +463,17 @@ class SafetyConstraints:
         self._distance[:P] = heights[:P]
         self._own[:P] = heights[:P]
         row = P
-        # pairs about to bind: their near vertices too, at the witness's room
+        # pairs about to bind: their near vertices too, their rooms lowered towards the witness's
         for r in np.flatnonzero(heights[:P] < self._support_below).tolist():
             count = query.support_points(int(sel[r]), self.support_band, points[row:], heights[row:])
             if count:
                 end = row + count
                 normals[row:end] = normals[r]
                 self._own[row:end] = heights[row:end]
-                heights[row:end] = heights[r]
+                lift = heights[row:end]  # h -> d + VERTEX_LIFT_SHARE (h - d)
+                lift -= heights[r]
+                lift *= VERTEX_LIFT_SHARE
+                lift += heights[r]
                 body[row:end] = body[r]
                 self._obstacle[row:end] = self._obstacle[r]
                 self._distance[row:end] = self._distance[r]
@@ -515,9 +529,9 @@ class SafetyConstraints:
         np.maximum(depth, 0.0, out=depth)
         cq = self._b[:P]
         np.dot(c, qd, out=cq)
-        # a vertex row whose point approaches faster than the witness's room allows (it just
-        # took over as an extreme) keeps TAKEOVER_HOLD of the excess for a cycle, within its
-        # own height's room: room = min(own, room + TAKEOVER_HOLD max(0, T_s c qd - room));
+        # a vertex row whose point approaches faster than its room allows (it just took over
+        # as an extreme) keeps TAKEOVER_HOLD of the excess for a cycle, within its own
+        # height's room: room = min(own, room + TAKEOVER_HOLD max(0, T_s c qd - room));
         # the witness's and the capsules' rows have own = room (unchanged)
         held = self._held[:P]
         np.subtract(cq, rhs, out=held)
