@@ -74,10 +74,14 @@ def trio(model, obstacles=(), **kwargs):
     return [Loop(model, kind, obstacles, **kwargs) for kind in KINDS]
 
 
-def assert_cycle_agrees(loops, results):
+def assert_cycle_agrees(loops, results, degenerate_redundancy=False):
+    """``degenerate_redundancy``: (27) may be solved in one back end and called infeasible in
+    the other, with the same u (below): after a relaxed u0 on its joint bounds, J u = J u0
+    leaves (27) a single point, where DAQP's infeasibility test decides on rounding."""
     py, glue, single = results
     for r in (glue, single):
-        assert r.status is py.status and r.rows_ok == py.rows_ok and r.redundancy_ok == py.redundancy_ok
+        assert r.status is py.status and r.rows_ok == py.rows_ok
+        assert r.redundancy_ok == py.redundancy_ok or (degenerate_redundancy and py.status is MotionStatus.RELAXED)
         np.testing.assert_allclose(r.u, py.u, atol=TOL, rtol=0.0)
         assert r.task_acceleration == pytest.approx(py.task_acceleration, abs=TOL)
         assert r.slack == pytest.approx(py.slack, abs=TOL)
@@ -94,11 +98,11 @@ def assert_cycle_agrees(loops, results):
     np.testing.assert_array_equal(loops[2].kin.J, loops[1].kin.J)
 
 
-def run(loops, pushes):
+def run(loops, pushes, degenerate_redundancy=False):
     statuses = []
     for push in pushes:
         results = [lp.step(push) for lp in loops]
-        assert_cycle_agrees(loops, results)
+        assert_cycle_agrees(loops, results, degenerate_redundancy)
         statuses.append(results[0].status)
     return statuses
 
@@ -152,7 +156,7 @@ def test_a_blocked_start_relaxes_and_brakes_alike(name):
     model = robot(name)
     q0 = np.asarray(model.home, dtype=float)
     loops = trio(model, [table_under_the_tool(model, drop=0.07)], **blocked_start(model))
-    statuses = run(loops, [0.0] * 60)
+    statuses = run(loops, [0.0] * 60, degenerate_redundancy=True)
     assert MotionStatus.RELAXED in statuses and MotionStatus.BRAKING in statuses
 
 
