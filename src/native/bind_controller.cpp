@@ -95,8 +95,6 @@ void bind_controller(nb::module_& m) {
   c.def_rw("rows_failing", &Controller::rows_failing);
   c.def_rw("released_since_stop", &Controller::released_since_stop);
   c.def_rw("observer_armed", &Controller::observer_armed);
-  c.def_rw("unsettled_since", &Controller::unsettled_since);
-  c.def_rw("still_since", &Controller::still_since);
   c.def_rw("was_enabled", &Controller::was_enabled);
   c.def_rw("was_orientation", &Controller::was_orientation);
   c.def_rw("cycle", &Controller::cycle);

@@ -30,8 +30,7 @@ int overall_status(int motion, int safety, bool protective_stop) {
 
 Controller::Controller(const ControllerBlocks& b, const ControllerSettings& s)
     : blocks(b), n(b.stage->n), dt(s.dt), accurate(s.accurate), good_q(n, 0.0), good_qd(n, 0.0),
-      good_tau(n, 0.0), qd_max_(s.qd_max, s.qd_max + n), zeros_(n, 0.0),
-      settle_dq_(n, 0.0) {
+      good_tau(n, 0.0), qd_max_(s.qd_max, s.qd_max + n), zeros_(n, 0.0) {
   for (int i = 0; i < 2; ++i) {
     twist_limit_[i] = s.twist_limit[i];
     accel_limit_[i] = s.accel_limit[i];
@@ -114,13 +113,7 @@ void Controller::run(Clock::time_point start, int outcome, const Sample& arrived
     const bool rest = at_rest();
     note_changes(m, rest);
     // a new axis only from an estimate that sees every direction (controller.py)
-    bool ready = rest && !(blocks.observer->status & OBSERVER_DAMPED);
-    if (blocks.fsm->state != STOP) {
-      unsettled_since = still_since = std::numeric_limits<double>::quiet_NaN();
-    } else {
-      const bool is_still = still(m, t_now);
-      if (ready && majority != NO_AXIS) ready = settled(m, t_now, is_still);
-    }
+    const bool ready = rest && !(blocks.observer->status & OBSERVER_DAMPED);
     state = blocks.fsm->update(en, m.orientation, majority, ready, t_now,
                                en == m.enabled ? ENABLE_RELEASED : SUPERVISOR);
     t3 = Clock::now();
@@ -238,40 +231,6 @@ void Controller::note_changes(const Sample& m, bool rest) {  // _note_changes
   }
   was_enabled = m.enabled;
   was_orientation = m.orientation;
-}
-
-// _still: the measured TCP twist J qd below both rest speeds for kSettleStill
-bool Controller::still(const Sample& m, double t) {
-  const auto& J = blocks.stage->blocks.kin->J;
-  for (int i = 0; i < 6; ++i) {
-    double sum = 0.0;
-    for (int j = 0; j < n; ++j) sum += J(i, j) * m.qd[j];
-    settle_error_[i] = sum;
-  }
-  if (!(norm3(settle_error_) < rest_speed_[0] && norm3(settle_error_ + 3) < rest_speed_[1])) {
-    still_since = std::numeric_limits<double>::quiet_NaN();
-    return false;
-  }
-  if (std::isnan(still_since)) still_since = t;
-  return t - still_since >= kSettleStill;
-}
-
-// _settled: J (q_ref - q) within kSettlePosition, kSettleAngle, or still, or Stop waited kSettleWait
-bool Controller::settled(const Sample& m, double t, bool is_still) {
-  const auto& J = blocks.stage->blocks.kin->J;
-  const double* q_ref = blocks.stage->blocks.references->q.data();
-  for (int j = 0; j < n; ++j) settle_dq_[j] = q_ref[j] - m.q[j];
-  for (int i = 0; i < 6; ++i) {
-    double sum = 0.0;
-    for (int j = 0; j < n; ++j) sum += J(i, j) * settle_dq_[j];
-    settle_error_[i] = sum;
-  }
-  if (is_still || (norm3(settle_error_) < kSettlePosition && norm3(settle_error_ + 3) < kSettleAngle)) {
-    unsettled_since = std::numeric_limits<double>::quiet_NaN();
-    return true;
-  }
-  if (std::isnan(unsettled_since)) unsettled_since = t;
-  return t - unsettled_since >= kSettleWait;
 }
 
 // -- references -----------------------------------------------------------------------------

@@ -23,7 +23,6 @@
 // (supervisor.hpp). No allocation after construction.
 #pragma once
 #include <chrono>
-#include <limits>
 #include <vector>
 
 #include "admittance.hpp"
@@ -37,12 +36,6 @@ namespace leadthrough {
 
 // controller.py: PULL_RAMP (the rest-posture pull is full from this many times the rest speeds)
 constexpr double kPullRamp = 10.0;
-// controller.py: SETTLE_POSITION [m], SETTLE_ANGLE [rad], SETTLE_STILL [s], SETTLE_WAIT [s] (a
-// new axis waits for the measured robot to be on its reference or to have kept still)
-constexpr double kSettlePosition = 5e-5;
-constexpr double kSettleAngle = 0.025 * (3.141592653589793 / 180.0);  // math.radians(0.025)
-constexpr double kSettleStill = 0.02;
-constexpr double kSettleWait = 0.5;
 
 // command.py, Status (higher is worse)
 enum CommandStatus : int { STATUS_OK = 0, STATUS_RELAXED = 1, STATUS_HOLDING = 2, STATUS_BRAKING = 3,
@@ -121,8 +114,6 @@ class Controller {
   long long cycle = 0;
   int motion = MOTION_NONE;             // AxisMotion
   int last_motion_status = MOTION_OPTIMAL;
-  double unsettled_since = std::numeric_limits<double>::quiet_NaN();  // [s] (NaN: Stop waits for nothing)
-  double still_since = std::numeric_limits<double>::quiet_NaN();      // [s] (NaN: the TCP moves)
   // the last good sample (Measurement): its arrays are the Python _last_good's
   double good_t = 0.0;
   bool good_enabled = true, good_orientation = false;
@@ -139,8 +130,6 @@ class Controller {
   void run(Clock::time_point start, int outcome, const Sample& arrived, double t);
   bool enabled(const Sample& m, int outcome);
   void note_changes(const Sample& m, bool at_rest);
-  bool still(const Sample& m, double t);
-  bool settled(const Sample& m, double t, bool still);
   double pull_scale() const;
   void axis_reference(int state, const double* mu);
   void plain_reference(bool enabled, const double* mu);
@@ -158,8 +147,6 @@ class Controller {
   double no_push_[6] = {};
   double accel_[6] = {};
   double plain_wrench_[6] = {};
-  std::vector<double> settle_dq_;  // (n) q_ref - q [rad]
-  double settle_error_[6] = {};    // J qd [m/s, rad/s] or J (q_ref - q) [m, rad]
 };
 
 }  // namespace leadthrough

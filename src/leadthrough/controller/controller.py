@@ -13,11 +13,7 @@ sample and result (hold, brake, protective stop; see its table) and the cycle re
 Motion along an axis (accurate mode): when the state machine takes an axis (from Stop, at
 rest, and with the observer undamped: near a singularity a push along the singular direction
 is invisible, so no new axis is taken there) the admittance filter starts from the commanded
-pose. The axis also waits (at most ``SETTLE_WAIT`` in Stop) for the measured robot to have
-settled on that pose: an arm whose servo lagged while it braked (a shoulder at its effort
-limit) would otherwise still be catching up with the reference, across the new axis line. A
-robot that keeps a steady offset from its reference (a real arm's servo) has settled once it has
-kept still for ``SETTLE_STILL``. While in the axis state it
+pose. While in the axis state it
 integrates the projected push; in Stop or Disabled it brakes along the same axis at the task
 acceleration limit (the tool stays on its line while it stops), and once at rest the pose is
 held (Gamma = 0: the CLIK holds all six directions).
@@ -65,13 +61,6 @@ from .supervisor import Outcome, Supervisor
 _perf = time.perf_counter
 # the rest-posture pull is full from this many times the rest speeds up (0 at rest, see _pull_scale)
 PULL_RAMP = 10.0
-# a new axis waits for the measured robot to be on its reference (its TCP within SETTLE_POSITION
-# [m] and SETTLE_ANGLE [rad]: half the off-axis tolerances) or to have kept still for
-# SETTLE_STILL [s] (a steady offset, as a real arm's servo may keep), at most SETTLE_WAIT [s] in Stop
-SETTLE_POSITION = 5e-5
-SETTLE_ANGLE = math.radians(0.025)
-SETTLE_STILL = 0.02
-SETTLE_WAIT = 0.5
 _AXIS_STATES = (State.TRANSLATE_X, State.TRANSLATE_Y, State.TRANSLATE_Z,
                 State.ROTATE_X, State.ROTATE_Y, State.ROTATE_Z)
 
@@ -172,10 +161,6 @@ class LeadThroughController:
         self._rows_failing = False
         self._released_since_stop = False
         self._observer_armed = False
-        self._unsettled_since = math.nan  # [s] since when Stop waits for the measured robot to settle
-        self._still_since = math.nan      # [s] since when the measured TCP has kept still
-        self._settle_dq = np.zeros(n)
-        self._settle_error = np.zeros(6)
         self._was_enabled = True
         self._was_orientation = False
         self.cycle = 0
@@ -199,8 +184,6 @@ class LeadThroughController:
     _rows_failing = _cycle_state("rows_failing", None, bool)
     _released_since_stop = _cycle_state("released_since_stop", None, bool)
     _observer_armed = _cycle_state("observer_armed", None, bool)
-    _unsettled_since = _cycle_state("unsettled_since", None, float)
-    _still_since = _cycle_state("still_since", None, float)
     _was_enabled = _cycle_state("was_enabled", None, bool)
     _was_orientation = _cycle_state("was_orientation", None, bool)
     cycle = _cycle_state("cycle", None, int)
@@ -243,8 +226,6 @@ class LeadThroughController:
         self._rows_failing = False
         self._released_since_stop = False
         self._observer_armed = False
-        self._unsettled_since = math.nan
-        self._still_since = math.nan
         self._motion = None
         self.cycle = 0
         self._last_motion_status = MotionStatus.OPTIMAL
@@ -316,12 +297,6 @@ class LeadThroughController:
             # push along the singular direction makes no joint torque (it is invisible), and
             # the cross-talk would win the vote
             ready = at_rest and not (self.observer.status & ObserverStatus.DAMPED)
-            if self.fsm.state is not State.STOP:
-                self._unsettled_since = self._still_since = math.nan
-            else:
-                still = self._still(m, t_now)
-                if ready and majority is not None:
-                    ready = self._settled(m, t_now, still)
             state = self.fsm.update(enabled, m.orientation, majority, ready, t_now,
                                     disable_cause="enable_released" if enabled == m.enabled else "supervisor")
             t3 = _perf()
@@ -428,38 +403,6 @@ class LeadThroughController:
                 self.supervisor.note(m.t, EventKind.ORIENTATION_TOGGLED_MOVING)
         self._was_enabled = m.enabled
         self._was_orientation = m.orientation
-
-    def _still(self, m: Measurement, t: float) -> bool:
-        """The measured TCP (twist J m.qd, J at the reference) has been slower than both rest
-        speeds for SETTLE_STILL [s] up to time t [s]."""
-        e = self._settle_error
-        np.dot(self.kin.J, m.qd, out=e)
-        x, y, z, wx, wy, wz = e.tolist()
-        rest_v, rest_w = self._rest_speed
-        if not (math.sqrt(x * x + y * y + z * z) < rest_v and math.sqrt(wx * wx + wy * wy + wz * wz) < rest_w):
-            self._still_since = math.nan
-            return False
-        since = self._still_since
-        if math.isnan(since):
-            self._still_since = since = t
-        return t - since >= SETTLE_STILL
-
-    def _settled(self, m: Measurement, t: float, still: bool) -> bool:
-        """The measured robot is on its reference (J (q_ref - q) within SETTLE_POSITION [m] and
-        SETTLE_ANGLE [rad], first order) or has kept still (``still``: a steady offset); or Stop
-        has waited SETTLE_WAIT [s] since the first majority. t [s]."""
-        dq, e = self._settle_dq, self._settle_error
-        np.subtract(self.references.q, m.q, out=dq)
-        np.dot(self.kin.J, dq, out=e)
-        x, y, z, wx, wy, wz = e.tolist()
-        if still or (math.sqrt(x * x + y * y + z * z) < SETTLE_POSITION
-                     and math.sqrt(wx * wx + wy * wy + wz * wz) < SETTLE_ANGLE):
-            self._unsettled_since = math.nan
-            return True
-        since = self._unsettled_since
-        if math.isnan(since):
-            self._unsettled_since = since = t
-        return t - since >= SETTLE_WAIT
 
     # -- references ---------------------------------------------------------------------------
     def _at_rest(self) -> bool:
