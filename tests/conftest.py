@@ -60,3 +60,21 @@ def random_configurations(model: RobotModel, count: int, seed: int = 0) -> np.nd
     lo = np.where(np.isfinite(model.q_min), model.q_min, -np.pi)
     hi = np.where(np.isfinite(model.q_max), model.q_max, np.pi)
     return rng.uniform(lo, hi, size=(count, model.n))
+
+
+def plant_period_calls(monkeypatch, plant: str) -> list:
+    """Choose the simulated robot's plant period ("compiled" or "python") and count the
+    compiled period's calls: the returned list grows by one per NativePeriod.run."""
+    from leadthrough.sim.native_period import NativePeriod
+
+    if plant == "python":
+        monkeypatch.setenv("LEADTHROUGH_PYTHON_PLANT", "1")
+    calls = []
+    original = NativePeriod.run
+
+    def counted(self):
+        calls.append(1)
+        return original(self)
+
+    monkeypatch.setattr(NativePeriod, "run", counted)
+    return calls

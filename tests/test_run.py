@@ -125,19 +125,10 @@ def test_a_mujoco_error_in_a_period_fails_the_run_in_one_line(plant, tmp_path, c
     as a robot error in one line with its files written, at the period it happened in."""
     import mujoco
 
-    from leadthrough.sim.native_period import NativePeriod
+    from conftest import plant_period_calls
     from leadthrough.sim.sim_robot import SimRobot
 
-    if plant == "python":
-        monkeypatch.setenv("LEADTHROUGH_PYTHON_PLANT", "1")
-    calls = []
-    original = NativePeriod.run
-
-    def counted(self):
-        calls.append(1)
-        return original(self)
-
-    monkeypatch.setattr(NativePeriod, "run", counted)
+    calls = plant_period_calls(monkeypatch, plant)
 
     def control(m, d):
         if d.time > 0.1:

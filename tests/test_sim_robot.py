@@ -93,18 +93,9 @@ def test_non_finite_state_mujoco_warnings_and_a_clock_that_jumps_are_faults(pand
 def test_an_error_mujoco_raises_in_a_period_is_named_as_mujocos(plant, panda, monkeypatch):
     """mj_step's own errors (mju_error: here an invalid integrator) reach the fault as
     "MuJoCo: <function>: <subject>" from either plant period, compiled or the Python loop."""
-    from leadthrough.sim.native_period import NativePeriod
+    from conftest import plant_period_calls
 
-    if plant == "python":
-        monkeypatch.setenv("LEADTHROUGH_PYTHON_PLANT", "1")
-    calls = []
-    original = NativePeriod.run
-
-    def counted(self):
-        calls.append(1)
-        return original(self)
-
-    monkeypatch.setattr(NativePeriod, "run", counted)
+    calls = plant_period_calls(monkeypatch, plant)
     robot = SimRobot(panda, PlantConfig(), rate_hz=250, hand=_push([0.0, 0.0, 0.0]))
     robot.start()
     robot.read()
