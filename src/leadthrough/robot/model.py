@@ -161,12 +161,10 @@ class RobotModel:
                               f"must have {self.n} entries (one per joint)")
         self.home = _checks.frozen_array(np.zeros(self.n) if spec.home is None else
                                          _checks.vector("robot.home", spec.home, self.n))
-        outside = np.flatnonzero((self.home < self.q_min) | (self.home > self.q_max))
-        self._home_inside = not outside.size  # (a robot given no home may have 0 outside its limits)
-        if outside.size and spec.home is not None:
-            j = outside[0]
-            raise ConfigError("robot.home", self.home.tolist(), f"joint {self.joint_names[j]} = {self.home[j]:g} rad "
-                              f"is outside [{self.q_min[j]:g}, {self.q_max[j]:g}]")
+        # (a robot given no home may have its zero pose outside its limits)
+        self._home_inside = bool(np.all((self.home >= self.q_min) & (self.home <= self.q_max)))
+        if spec.home is not None:
+            self.check_within_limits("robot.home", self.home)
         self.link_names = tuple(f.name for f in model.frames if f.type == pin.FrameType.BODY)
         self.tcp_frame = spec.tcp
         self.tcp_frame_id = self._find_link_frame(model, spec.tcp, "TCP frame")
@@ -203,6 +201,15 @@ class RobotModel:
                 raise RobotModelError(
                     f"joint {model.names[jid]!r} is of type {short}; supported are revolute, "
                     "continuous and prismatic joints (lock the others with locked_joints)")
+
+    def check_within_limits(self, field: str, q: np.ndarray) -> None:
+        """Raise a ConfigError naming ``field`` if a joint of the pose q [rad] is outside its
+        position limits."""
+        outside = np.flatnonzero((q < self.q_min) | (q > self.q_max))
+        if outside.size:
+            j = outside[0]
+            raise ConfigError(field, np.asarray(q).tolist(), f"joint {self.joint_names[j]} = {q[j]:g} rad "
+                              f"is outside [{self.q_min[j]:g}, {self.q_max[j]:g}]")
 
     def _check_holds_itself(self) -> None:
         """Every joint holds the arm against gravity at the home pose within HOLDING_SHARE of

@@ -84,11 +84,7 @@ def initial_pose(scenario: Scenario, model: RobotModel) -> np.ndarray:
         return np.array(model.home)
     if q0.size != model.n:
         raise ConfigError("robot.q0", q0.tolist(), f"must have {model.n} entries (one per joint)")
-    outside = np.flatnonzero((q0 < model.q_min) | (q0 > model.q_max))
-    if outside.size:
-        j = outside[0]
-        raise ConfigError("robot.q0", q0.tolist(), f"joint {model.joint_names[j]} = {q0[j]:g} rad is outside "
-                          f"[{model.q_min[j]:g}, {model.q_max[j]:g}]")
+    model.check_within_limits("robot.q0", q0)
     return q0
 
 
