@@ -182,7 +182,6 @@ class DistanceQuery:
         self._box_center = np.array([bx[0] for bx in boxes], dtype=float).reshape(m, 3)
         self._box_rotation = np.array([bx[1] for bx in boxes], dtype=float).reshape(m, 3, 3)
         self._box_half = np.array([bx[2] for bx in boxes], dtype=float).reshape(m, 3)
-        self._set_threshold()
         self._build_geometry(tol)
         # convex bodies' vertices in their shape frames and a buffer for them in the base frame
         self._body_vertices = [None if b.vertices is None else np.ascontiguousarray(b.vertices, dtype=float)
@@ -229,7 +228,7 @@ class DistanceQuery:
         # the box bound is at most dist(c_body, box_obstacle) - min(half extents) (a ball of that
         # radius about the centre is inside the body's box): only pairs above this can be
         # skipped by it (distances.cpp evaluates it only for them)
-        half = getattr(self, "_half_extents", None)
+        half = self._half_extents
         self._box_threshold_sq = None if half is None else \
             ((self.activation_distance + half.min(axis=1)) ** 2)[:, None]
 
