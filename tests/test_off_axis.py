@@ -18,7 +18,12 @@ Two causes, each with a test that fails without its fix:
 * the servo's 40 Hz loops gave way to the operator's hand as it let go or built up (20 N along
   the axis, 10 N across it, changing within 80 ms): the true tool left its axis by 0.11-0.16 mm,
   the commanded one stayed within 2 um (seeds 10012, 10196, 10268, 10876 ur3; 10176, 10360,
-  10512, 10544, 10704 kinova); the servo's bandwidth is now 60 Hz.
+  10512, 10544, 10704 kinova); the servo's bandwidth is now 60 Hz;
+* on convex link geometry, a curved hull's vertices between the witness and the kept extremes
+  of its near-vertex rows were bounded by no row, and rows switched on 1 cm from the clearance
+  appeared violated (seeds 10422, 10593, 10734, 10761, 10977): near-vertex rows now switch on
+  8 cm from the clearance, each with 0.7 of its height above the witness; a vertex that
+  takes over approaching faster than that keeps 0.8 of the excess for a cycle (10033, 10110).
 """
 
 from __future__ import annotations
@@ -256,3 +261,32 @@ BRAKE_ROW_SEEDS = {10074: "talos_arm", 10217: "panda"}
 @pytest.mark.parametrize("seed", sorted(BRAKE_ROW_SEEDS), ids=lambda s: f"{s}-{BRAKE_ROW_SEEDS[s]}")
 def test_the_axis_brakes_as_fast_as_a_row_with_room_shrinks(seed):
     assert_on_axis_and_safe(campaign_metrics(seed, BRAKE_ROW_SEEDS), qp_failures=0)
+
+
+# 1000-run campaign (seed 10000, convex link geometry) seeds whose near-vertex rows jumped: a
+# curved hull (the Panda's link 3, the xArm7's link 4) had vertices between the witness and the
+# kept extremes lower than the chords, so with each vertex row's own height their approach was
+# bounded by no row; the witness or an extreme jumped to one and its row's right side fell by
+# 2.4-2.6 mm in one cycle (10761 panda: braking, then 64 relaxed cycles, 57 off-axis; 10422
+# xarm7: 40 off-axis, 1 fallback). The others had vertex rows switched on 1 cm from the
+# clearance already violated (10734 xarm7: 73 off-axis, 3 fallbacks; 10977 panda: 35, 2; 10593
+# panda: 27, 1). Now they switch on 8 cm from the clearance, each with 0.7 of its height above
+# the witness (10422, 10734 and 10761 keep one relaxed cycle, with no off-axis cycle).
+VERTEX_SEEDS = {10422: "xarm7", 10593: "panda", 10734: "xarm7", 10761: "panda", 10977: "panda"}
+
+
+@pytest.mark.parametrize("seed", sorted(VERTEX_SEEDS), ids=lambda s: f"{s}-{VERTEX_SEEDS[s]}")
+def test_a_curved_link_near_an_obstacle_keeps_the_tool_on_its_axis(seed):
+    assert_on_axis_and_safe(campaign_metrics(seed, VERTEX_SEEDS), qp_failures=1)
+
+
+# 300-run campaign (seed 10000) seeds that the vertex rows' lowered rooms alone broke: an extreme of the
+# near-vertex rows replaced by a vertex outside the last rows' hull, approaching faster than
+# its row's room allowed (10033 panda, link 2: 0 -> 15 off-axis cycles, 2 relaxed; 10110
+# xarm7: 0 -> 5 relaxed); the vertex row now keeps TAKEOVER_HOLD of its excess for a cycle.
+TAKEOVER_SEEDS = {10033: "panda", 10110: "xarm7"}
+
+
+@pytest.mark.parametrize("seed", sorted(TAKEOVER_SEEDS), ids=lambda s: f"{s}-{TAKEOVER_SEEDS[s]}")
+def test_a_vertex_that_takes_over_near_an_obstacle_keeps_the_tool_on_its_axis(seed):
+    assert_on_axis_and_safe(campaign_metrics(seed, TAKEOVER_SEEDS), qp_failures=0)

@@ -12,6 +12,8 @@ namespace leadthrough {
 
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kTakeoverHold = 0.8;  // TAKEOVER_HOLD (motion/safety_rows.py)
+constexpr double kVertexLiftShare = 0.7;  // VERTEX_LIFT_SHARE (motion/safety_rows.py)
 inline Eigen::Vector3d cross(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {  // as _cross
   return Eigen::Vector3d(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]);
 }
@@ -62,7 +64,7 @@ void SafetyConstraints::finish(int rows) {
   segment_ = RowMat3::Zero(2 * k, 3);
   const int point_rows_max = k * m * (1 + DistanceQuery::kSupportPoints);
   points_ = normals_ = RowMat3::Zero(point_rows_max, 3);
-  heights_ = Eigen::VectorXd::Zero(point_rows_max);
+  heights_ = own_ = Eigen::VectorXd::Zero(point_rows_max);
   row_body_.assign(point_rows_max, 0);
   row_end_.assign(point_rows_max, -1);
   c_ = cdot_ = Eigen::VectorXd::Zero(n);
@@ -108,6 +110,7 @@ int SafetyConstraints::update(const double* q, const double* qd) {
       points_.row(r) = query.link_point.row(f);
       normals_.row(r) = query.normal.row(f);
       heights_[r] = query.distance[f];
+      own_[r] = heights_[r];
       row_body_[r] = f / m;
       obstacle[r] = f % m;
       distance[r] = heights_[r];
@@ -118,6 +121,8 @@ int SafetyConstraints::update(const double* q, const double* qd) {
       const int got = query.support_points(sel_[r], support_band_, points_.row(row).data(), heights_.data() + row);
       for (int e = row; e < row + got; ++e) {
         normals_.row(e) = normals_.row(r);
+        own_[e] = heights_[e];
+        heights_[e] = (heights_[e] - heights_[r]) * kVertexLiftShare + heights_[r];  // _damper_convex
         row_body_[e] = row_body_[r];
         obstacle[e] = obstacle[r];
         distance[e] = distance[r];
@@ -180,6 +185,7 @@ int SafetyConstraints::damper_rows(int P, const double* qd) {
       ++row;
     }
   }
+  own_.head(row) = heights_.head(row);
   point_rows(row, qd);
   for (int r = 0; r < row; ++r) end[r] = row_end_[r];
   return row;
@@ -213,8 +219,11 @@ void SafetyConstraints::point_rows(int P, const double* qd) {
       A(r, j) = c * dt_;
     }
     const double d = clear_ - heights_[r];
-    room[r] = std::max(-d, 0.0);
+    const double room0 = std::max(-d, 0.0);
     depth[r] = std::max(d, 0.0);
+    // a vertex row that just took over keeps kTakeoverHold of its excess rate, within its own room
+    const double held = std::max(cq - room0, 0.0) * kTakeoverHold + room0;
+    room[r] = std::min(held, std::max(own_[r] - clear_, 0.0));
     b[r] = room[r] - cq;
     link[r] = body;
     vertex[r] = -1;
