@@ -22,8 +22,9 @@ Two causes, each with a test that fails without its fix:
 * on convex link geometry, a curved hull's vertices between the witness and the kept extremes
   of its near-vertex rows were bounded by no row, and rows switched on 1 cm from the clearance
   appeared violated (seeds 10422, 10593, 10734, 10761, 10977): near-vertex rows now switch on
-  8 cm from the clearance, each with 0.7 of its height above the witness; a vertex that
-  takes over approaching faster than that keeps 0.8 of the excess for a cycle (10033, 10110).
+  8 cm from the clearance, each with its own height's room, and a row that approaches faster
+  than its room allows (a vertex that took over as the witness) keeps 0.8 of the excess for a
+  cycle, within its room to the clearance itself (also 10033, 10110).
 """
 
 from __future__ import annotations
@@ -270,8 +271,8 @@ def test_the_axis_brakes_as_fast_as_a_row_with_room_shrinks(seed):
 # 2.4-2.6 mm in one cycle (10761 panda: braking, then 64 relaxed cycles, 57 off-axis; 10422
 # xarm7: 40 off-axis, 1 fallback). The others had vertex rows switched on 1 cm from the
 # clearance already violated (10734 xarm7: 73 off-axis, 3 fallbacks; 10977 panda: 35, 2; 10593
-# panda: 27, 1). Now they switch on 8 cm from the clearance, each with 0.7 of its height above
-# the witness (10422, 10734 and 10761 keep one relaxed cycle, with no off-axis cycle).
+# panda: 27, 1). Now they switch on 8 cm from the clearance, and a row that approaches faster
+# than its room allows keeps 0.8 of the excess for a cycle (within its room to the clearance).
 VERTEX_SEEDS = {10422: "xarm7", 10593: "panda", 10734: "xarm7", 10761: "panda", 10977: "panda"}
 
 
@@ -280,10 +281,10 @@ def test_a_curved_link_near_an_obstacle_keeps_the_tool_on_its_axis(seed):
     assert_on_axis_and_safe(campaign_metrics(seed, VERTEX_SEEDS), qp_failures=1)
 
 
-# 300-run campaign (seed 10000) seeds that the vertex rows' lowered rooms alone broke: an extreme of the
-# near-vertex rows replaced by a vertex outside the last rows' hull, approaching faster than
-# its row's room allowed (10033 panda, link 2: 0 -> 15 off-axis cycles, 2 relaxed; 10110
-# xarm7: 0 -> 5 relaxed); the vertex row now keeps TAKEOVER_HOLD of its excess for a cycle.
+# 300-run campaign (seed 10000) seeds that lowered vertex-row rooms (off-axis 7) broke: an extreme
+# of the near-vertex rows replaced by a vertex outside the last rows' hull, approaching faster
+# than its row's room allowed (10033 panda, link 2: 0 -> 15 off-axis cycles, 2 relaxed; 10110
+# xarm7: 0 -> 5 relaxed); a row keeps TAKEOVER_HOLD of its excess for a cycle.
 TAKEOVER_SEEDS = {10033: "panda", 10110: "xarm7"}
 
 

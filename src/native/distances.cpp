@@ -53,6 +53,11 @@ void DistanceQuery::finish() {
     // activation distance and is not evaluated
     const double tb = activation_distance + body.half_extents.minCoeff();
     box_threshold_sq_[i] = tb * tb;
+    // support_points' tangent basis: the axes by decreasing half extent, ties to the lower axis
+    int order[3] = {0, 1, 2};
+    std::stable_sort(order, order + 3, [&](int a, int b) { return body.half_extents[a] > body.half_extents[b]; });
+    body.tangent_axes[0] = order[0];
+    body.tangent_axes[1] = order[1];
   }
   functors_.clear();
   functors_.reserve(K);
@@ -218,23 +223,40 @@ int DistanceQuery::support_points(int pair, double band, double* points, double*
     if (h[v] <= d + band) near_[count_near++] = v;
   }
   if (count_near > kSupportPoints) {
-    // two unit vectors spanning the plane (Duff et al. 2017)
-    const double sign = n[2] >= 0.0 ? 1.0 : -1.0;
-    const double a = -1.0 / (sign + n[2]);
-    const double b = n[0] * n[1] * a;
-    const Eigen::Vector3d t0(1.0 + sign * n[0] * n[0] * a, sign * b, -sign * n[0]);
-    const Eigen::Vector3d t1(b, sign + n[1] * n[1] * a, -n[1]);
+    // two unit vectors spanning the plane, the first the body's longest axis projected onto it
+    // (its second longest where that is within 30 deg of n); _tangent_axes
+    const Eigen::Matrix3d& R = M.rotation();
+    Eigen::Vector3d u = Eigen::Vector3d::Zero();
+    double norm_sq = 0.0;
+    for (int k2 = 0; k2 < 2; ++k2) {
+      const int axis = bodies[i].tangent_axes[k2];
+      const double ax = R(0, axis), ay = R(1, axis), az = R(2, axis);
+      const double along = ax * n[0] + ay * n[1] + az * n[2];
+      u = Eigen::Vector3d(ax - along * n[0], ay - along * n[1], az - along * n[2]);
+      norm_sq = u[0] * u[0] + u[1] * u[1] + u[2] * u[2];
+      if (norm_sq >= kSupportAxisMin) break;
+    }
+    const double scale = 1.0 / std::sqrt(norm_sq);
+    const Eigen::Vector3d t0(u[0] * scale, u[1] * scale, u[2] * scale);
+    const Eigen::Vector3d t1(n[1] * t0[2] - n[2] * t0[1], n[2] * t0[0] - n[0] * t0[2], n[0] * t0[1] - n[1] * t0[0]);
     int extreme[kSupportPoints];
     for (int dir = 0; dir < kSupportPoints; ++dir) {
+      // the first vertex within kSupportTie of the largest score along the diagonal
       double best = -kInf;
+      for (int r = 0; r < count_near; ++r) {
+        const auto w = world.row(near_[r]);
+        const double score = w.dot(t0.transpose()) * kTangentDirections[dir][0] +
+                             w.dot(t1.transpose()) * kTangentDirections[dir][1];
+        best = std::max(best, score);
+      }
       int arg = 0;
       for (int r = 0; r < count_near; ++r) {
         const auto w = world.row(near_[r]);
         const double score = w.dot(t0.transpose()) * kTangentDirections[dir][0] +
                              w.dot(t1.transpose()) * kTangentDirections[dir][1];
-        if (score > best) {
-          best = score;
+        if (score >= best - kSupportTie) {
           arg = r;
+          break;
         }
       }
       extreme[dir] = arg;

@@ -31,6 +31,8 @@ struct LinkBody {
   RowMat3 vertices;         // [m] extreme points in the shape frame (convex bodies; empty otherwise)
   Eigen::Vector3d half_extents = Eigen::Vector3d::Zero();  // [m] box about the shape frame's origin
                                                            // containing the vertices (finish())
+  int tangent_axes[2] = {0, 1};  // support_points' basis: the longest and second longest axis of
+                                 // half_extents, ties to the lower (finish(); _tangent_axes)
 };
 
 // One obstacle: coal geometry and placement, the oriented bounding box of the pre-filter, the
@@ -46,6 +48,8 @@ struct ObstacleShape {
 class DistanceQuery {
  public:
   static constexpr int kSupportPoints = 4;  // SUPPORT_POINTS
+  static constexpr double kSupportTie = 1e-9;  // [m] SUPPORT_TIE (motion/distances.py)
+  static constexpr double kSupportAxisMin = 0.25;  // SUPPORT_AXIS_MIN
 
   DistanceQuery(double activation_distance, double gjk_tolerance, bool witnesses, bool capsules);
   void add_body(LinkBody body);

@@ -13,7 +13,6 @@ namespace leadthrough {
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kTakeoverHold = 0.8;  // TAKEOVER_HOLD (motion/safety_rows.py)
-constexpr double kVertexLiftShare = 0.7;  // VERTEX_LIFT_SHARE (motion/safety_rows.py)
 inline Eigen::Vector3d cross(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {  // as _cross
   return Eigen::Vector3d(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]);
 }
@@ -110,7 +109,6 @@ int SafetyConstraints::update(const double* q, const double* qd) {
       points_.row(r) = query.link_point.row(f);
       normals_.row(r) = query.normal.row(f);
       heights_[r] = query.distance[f];
-      own_[r] = heights_[r];
       row_body_[r] = f / m;
       obstacle[r] = f % m;
       distance[r] = heights_[r];
@@ -121,14 +119,14 @@ int SafetyConstraints::update(const double* q, const double* qd) {
       const int got = query.support_points(sel_[r], support_band_, points_.row(row).data(), heights_.data() + row);
       for (int e = row; e < row + got; ++e) {
         normals_.row(e) = normals_.row(r);
-        own_[e] = heights_[e];
-        heights_[e] = (heights_[e] - heights_[r]) * kVertexLiftShare + heights_[r];  // _damper_convex
         row_body_[e] = row_body_[r];
         obstacle[e] = obstacle[r];
         distance[e] = distance[r];
       }
       row += got;
     }
+    // every row's held room is bounded by its room to the clearance itself (_damper_convex)
+    for (int r = 0; r < row; ++r) own_[r] = heights_[r] + margin_;
     point_rows(row, qd);
     return count = row;
   }
@@ -221,7 +219,8 @@ void SafetyConstraints::point_rows(int P, const double* qd) {
     const double d = clear_ - heights_[r];
     const double room0 = std::max(-d, 0.0);
     depth[r] = std::max(d, 0.0);
-    // a vertex row that just took over keeps kTakeoverHold of its excess rate, within its own room
+    // a convex body's row that just took over keeps kTakeoverHold of its excess, within its room
+    // to the clearance itself (own_ = h + margin; capsules: own_ = h, unchanged)
     const double held = std::max(cq - room0, 0.0) * kTakeoverHold + room0;
     room[r] = std::min(held, std::max(own_[r] - clear_, 0.0));
     b[r] = room[r] - cq;

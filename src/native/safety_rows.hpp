@@ -61,7 +61,7 @@ class SafetyConstraints {
   // per row of the point rows: point, normal, height, body
   RowMat3 points_, normals_;
   Eigen::VectorXd heights_;
-  Eigen::VectorXd own_;  // each row's own height: the ceiling of its room (_own)
+  Eigen::VectorXd own_;  // each row's ceiling height: its held room's bound (_own)
   std::vector<int> row_body_;
   std::vector<int> row_end_;   // the capsule damper rows' segment end (-1: the witness)
   Eigen::VectorXd c_, cdot_;

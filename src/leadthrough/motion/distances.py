@@ -62,6 +62,13 @@ from .config import LINK_GEOMETRIES
 __all__ = ["DistanceQuery", "LINK_GEOMETRIES", "PairDistances", "SUPPORT_POINTS", "capsule_rotations"]
 
 SUPPORT_POINTS = 4  # at most this many near vertices of a convex body per pair (support_points)
+# [m] scores along a diagonal this close to the largest are a tie: the first vertex (lowest
+# index) is taken, so that the two back ends' roundings (1e-16 m) pick the same one
+SUPPORT_TIE = 1e-9
+# the plane's tangent basis follows the body: its first vector is the body's longest axis (of
+# its vertices' box, ties to the lower axis) projected onto the plane, or its second longest
+# where the longest's projection has a squared length below this (within 30 deg of the normal)
+SUPPORT_AXIS_MIN = 0.25
 # the directions in the supporting plane along which support_points picks the extreme near
 # vertices (the corners of a rectangular contact patch, the ends of an edge)
 _TANGENT_DIRECTIONS = np.array([[1.0, 1.0], [-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0]]).T.copy()
@@ -189,7 +196,9 @@ class DistanceQuery:
         self._world_vertices = [None if v is None else np.zeros_like(v) for v in self._body_vertices]
         self._heights = [None if v is None else np.zeros(len(v)) for v in self._body_vertices]
         self._tangent = np.zeros((3, 2))
-        self._plane = np.zeros((SUPPORT_POINTS, 1))
+        # support_points' tangent basis: each body's longest and second longest axis (ties: the lower)
+        self._tangent_axes = [(0, 1) if v is None else tuple(
+            sorted(range(3), key=lambda c, e=np.abs(v).max(axis=0): (-e[c], c))[:2]) for v in self._body_vertices]
         self.out = PairDistances(k, m)
         self._dist_flat = self.out.distance.reshape(-1)
         self._link_point_flat = self.out.link_point.reshape(-1, 3)
@@ -418,11 +427,19 @@ class DistanceQuery:
         the obstacle's witness with the normal ``n``; every point of the obstacle is on its far
         side, so a vertex's height above it, ``h = n . (p_obstacle - v)``, bounds the vertex's
         distance to the obstacle from below (``h >= distance`` for every vertex). With more
-        than :data:`SUPPORT_POINTS` vertices in the band, the extreme ones along the plane's
-        two diagonals are kept (they span the contact patch). Writes the points
-        [m] (base frame) into ``points`` and their heights [m] into ``heights``; returns how
-        many (0 for capsules and curved primitives). The caller excludes none: a vertex that
-        is the witness itself comes back too."""
+        than :data:`SUPPORT_POINTS` vertices in the band, the extreme ones along the two
+        diagonals of a tangent basis that follows the body (its longest axis projected onto
+        the plane, :data:`SUPPORT_AXIS_MIN`) are kept: they span the contact patch, the
+        corners of a link's face along the link. Scores within :data:`SUPPORT_TIE` of a
+        diagonal's largest are a tie, won by the lowest vertex index. (A basis from the
+        normal alone, Duff et al. 2017, switches branch at n_z = 0, where a wall's or a box
+        side's normal lies within rounding: the two back ends picked different vertices; and
+        its diagonals turn with the normal, not with the patch: on the Panda's elbow against
+        the box of Exp. 3 its extremes, moved by a branch switch, stopped the goal pull.)
+        Writes the points [m] (base frame), in vertex order, into ``points`` and their
+        heights [m] into ``heights``; returns how many (0 for capsules and curved
+        primitives). The caller excludes none: a vertex that is the witness itself comes
+        back too."""
         i = pair // self.m
         local = self._body_vertices[i] if self.bodies else None
         if local is None:
@@ -438,19 +455,27 @@ class DistanceQuery:
         h *= -1.0
         h += float(n @ self._link_point_flat[pair]) + d  # n . p_obstacle - n . v
         near = np.flatnonzero(h <= d + band)
-        count = near.size
-        if count > SUPPORT_POINTS:
-            t = self._tangent  # two unit vectors spanning the plane
+        if near.size > SUPPORT_POINTS:
+            t = self._tangent  # two unit vectors spanning the plane, the first along the body
+            rotation = placement.rotation
             nx, ny, nz = n.tolist()
-            sign = 1.0 if nz >= 0.0 else -1.0
-            a = -1.0 / (sign + nz)
-            b = nx * ny * a
-            t[0, 0], t[1, 0], t[2, 0] = 1.0 + sign * nx * nx * a, sign * b, -sign * nx
-            t[0, 1], t[1, 1], t[2, 1] = b, sign + ny * ny * a, -ny
-            planar = world[near] @ t                      # (count, 2)
-            extreme = np.argmax(planar @ _TANGENT_DIRECTIONS, axis=0).tolist()
+            for axis in self._tangent_axes[i]:
+                ax, ay, az = rotation[0, axis], rotation[1, axis], rotation[2, axis]
+                along = ax * nx + ay * ny + az * nz
+                ux, uy, uz = ax - along * nx, ay - along * ny, az - along * nz
+                norm_sq = ux * ux + uy * uy + uz * uz
+                if norm_sq >= SUPPORT_AXIS_MIN:
+                    break
+            scale = 1.0 / math.sqrt(norm_sq)
+            ux, uy, uz = ux * scale, uy * scale, uz * scale
+            t[0, 0], t[1, 0], t[2, 0] = ux, uy, uz
+            t[0, 1], t[1, 1], t[2, 1] = ny * uz - nz * uy, nz * ux - nx * uz, nx * uy - ny * ux  # n x u
+            scores = (world[near] @ t) @ _TANGENT_DIRECTIONS  # (count, 4)
+            best = scores.max(axis=0)
+            # per diagonal the first vertex within SUPPORT_TIE of the largest score
+            extreme = np.argmax(scores >= best - SUPPORT_TIE, axis=0).tolist()
             near = near[sorted(set(extreme))]
-            count = near.size
+        count = near.size
         points[:count] = world[near]
         heights[:count] = h[near]
         return count

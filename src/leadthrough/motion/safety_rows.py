@@ -82,12 +82,10 @@ SUPPORT_BAND = 0.005  # [m] at least: near vertices of convex bodies (see Safety
 # [m/s] a convex body's near-vertex rows switch on where they allow every point speed up to this
 # (T_s SUPPORT_SPEED from clearance + margin, see SafetyConstraints._damper_convex)
 SUPPORT_SPEED = 0.4
-# share of the excess of a row's approach rate over its room it may keep for one more cycle,
-# within its own room (a vertex that just took over, see SafetyConstraints._point_rows)
+# share of the excess of a convex body's row's approach rate over its room it may keep for one
+# more cycle, within the room to the clearance itself (a vertex that just took over as the
+# witness, a row just switched on; see SafetyConstraints._point_rows)
 TAKEOVER_HOLD = 0.8
-# a near-vertex row's room: the witness's plus this share of the vertex's height above it
-# (SafetyConstraints._damper_convex)
-VERTEX_LIFT_SHARE = 0.7
 DEFAULT_FORMULATION = "damper"
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -258,7 +256,7 @@ class SafetyConstraints:
         self._points = np.zeros((rows_max, 3))   # convex rows: the point, its normal, its height
         self._normals = np.zeros((rows_max, 3))
         self._heights = np.zeros(rows_max)
-        self._own = np.zeros(rows_max)        # each row's own height: the ceiling of its room
+        self._own = np.zeros(rows_max)        # each row's ceiling height: its held room's bound
         self._held = np.zeros(rows_max)
         self._row_body = np.zeros(rows_max, dtype=int)
         self._nw = np.zeros((rows_max, 3))      # p x n per row
@@ -414,44 +412,29 @@ class SafetyConstraints:
         ``braking_time * SUPPORT_SPEED`` of the clearance (+ margin), one at each vertex that
         could take over as the witness (within ``support_band`` of the obstacle's supporting
         plane, :meth:`DistanceQuery.support_points`), all from the joint Jacobians, every
-        vertex row with the room of the height ``d + VERTEX_LIFT_SHARE (h - d)``, between the
-        witness's ``d`` and its own ``h``.
+        row with the room of its own point's height ``h`` (the vertex's distance to the
+        obstacle is at least h: no row is tighter than its point needs).
 
         A single witness row lets a flat face pivot about the witness, and the next cycle's
         witness (the face's other corner) then has approached: the rows flip from corner to
         corner, and in closed loop the distance ratchets below the clearance or the QP turns
         infeasible. The vertex rows bound every near corner's approach to the plane.
 
-        Not the vertex's own height: a row's rate ``n . v_p = n . v_o + (p x n) . omega`` is
-        affine in the point's position along the plane (its component along n drops out), so
-        with the witness's room for all of them the rows would bound the approach of every
-        point of the body whose projection lies in the hull of the rows' points. A curved hull
-        (the Panda's link 3, the xArm7's link 4) has vertices between the witness and the
-        extremes that lie lower than the chords, so with each row's own height their rate was
-        bounded by nothing: the witness or an extreme jumped to such a vertex and its row's
-        right side fell by 2.4-2.6 mm in one cycle (campaign seeds 10761 panda, 10422 xarm7;
-        braking, then 64 relaxed cycles). With a share g of the height above the witness, a
-        vertex at x of the way to an extreme H above the witness (height H x^2 on a quadratic
-        hull) is left at most g^2 H / 4 short (0.6 mm for g = 0.7, H = 5 mm; a sharper hull
-        can leave more: the jumps above were 2.4-2.6 mm with g = 1).
-        The witness's room itself (g = 0) blocked the slide along a face of
-        ``tests/test_motion_stage.py`` (25 relaxed cycles: a face tilted by a few mm could not
-        turn) and the elbow's way round the box there (3.5 mm of the 10); g = 0.6 still left
-        the elbow at 9.2 mm.
         Switched on ``T_s SUPPORT_SPEED`` (8 cm at T_s = 0.2 s) from the clearance, where
         they allow every point speed up to ``SUPPORT_SPEED``, not 1 cm: rows switched on
-        there appeared violated (10734 xarm7, 10977 and 10593 panda). At 0.25 m/s (the tool's
-        speed limit in the examples) a UR5 upper-arm vertex approached at 0.246 m/s as its
-        rows switched on and the axis cap's braking met them (10957: 2 relaxed cycles). Every
-        pair with rows, out to the activation distance, doubled the rows' cost and put a
-        pair of the native-equivalence seed 1501 at the switch where its near vertices,
-        picked along tangents whose sign follows the rounding of a normal's z = 1e-16, differ
-        between the back ends (a tie of ``DistanceQuery.support_points``).
+        there appeared violated (campaign seeds 10734 xarm7, 10977 and 10593 panda).
 
-        An extreme replaced as the plane turns can lie outside the last cycle's rows' hull and
-        approach faster than its row's room allows (10033 panda: 15 off-axis cycles, 2
-        relaxed): :meth:`_point_rows` lets such a row keep ``TAKEOVER_HOLD`` of its excess for
-        a cycle, within its own height's room (``_own``)."""
+        A curved hull (the Panda's link 3, the xArm7's link 4) has vertices between the
+        witness and the kept extremes below the chords, bounded by no row: the witness jumped
+        to one and its row's right side fell by 2.4-2.6 mm in one cycle (10761 panda, 10422
+        xarm7). :meth:`_point_rows` lets a row that approaches faster than its room allows
+        keep ``TAKEOVER_HOLD`` of the excess for a cycle, within its room to the clearance
+        itself (``_own = h + margin``: the margin absorbs it), so its rate comes down within a
+        few cycles instead of in one. Rooms lowered towards the witness's instead (off-axis
+        7: ``d + 0.7 (h - d)``) gave the rows with almost no room that the axis speed cap
+        holds as equalities (< 2 mm) on the Panda's elbow in Exp. 3 (link 4 against the box):
+        several of them on one body left the one redundant degree of freedom no motion, the
+        cap fell to 0 and the goal pull stopped 9-10 cm short."""
         query = self.query
         points, normals, heights, body = self._points, self._normals, self._heights, self._row_body
         P = sel.size
@@ -461,23 +444,19 @@ class SafetyConstraints:
         body[:P] = links
         self._obstacle[:P] = obst
         self._distance[:P] = heights[:P]
-        self._own[:P] = heights[:P]
         row = P
-        # pairs about to bind: their near vertices too, their rooms lowered towards the witness's
+        # pairs about to bind: their near vertices too, each with its own height
         for r in np.flatnonzero(heights[:P] < self._support_below).tolist():
             count = query.support_points(int(sel[r]), self.support_band, points[row:], heights[row:])
             if count:
                 end = row + count
                 normals[row:end] = normals[r]
-                self._own[row:end] = heights[row:end]
-                lift = heights[row:end]  # h -> d + VERTEX_LIFT_SHARE (h - d)
-                lift -= heights[r]
-                lift *= VERTEX_LIFT_SHARE
-                lift += heights[r]
                 body[row:end] = body[r]
                 self._obstacle[row:end] = self._obstacle[r]
                 self._distance[row:end] = self._distance[r]
                 row = end
+        # every row's held room is bounded by its room to the clearance itself (the margin)
+        np.add(heights[:row], self.margin, out=self._own[:row])
         self._point_rows(row, qd, data)
         return row
 
@@ -529,10 +508,11 @@ class SafetyConstraints:
         np.maximum(depth, 0.0, out=depth)
         cq = self._b[:P]
         np.dot(c, qd, out=cq)
-        # a vertex row whose point approaches faster than its room allows (it just took over
-        # as an extreme) keeps TAKEOVER_HOLD of the excess for a cycle, within its own
-        # height's room: room = min(own, room + TAKEOVER_HOLD max(0, T_s c qd - room));
-        # the witness's and the capsules' rows have own = room (unchanged)
+        # a convex body's row whose point approaches faster than its room allows (a vertex
+        # that just took over as the witness, a row just switched on) keeps TAKEOVER_HOLD of
+        # the excess for a cycle, within its room to the clearance itself (_own = h + margin):
+        # room = min(max(0, h - clearance), room + TAKEOVER_HOLD max(0, T_s c qd - room));
+        # the capsules' rows have _own = h (unchanged)
         held = self._held[:P]
         np.subtract(cq, rhs, out=held)
         np.maximum(held, 0.0, out=held)
