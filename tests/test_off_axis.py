@@ -278,7 +278,7 @@ VERTEX_SEEDS = {10422: "xarm7", 10593: "panda", 10734: "xarm7", 10761: "panda", 
 
 @pytest.mark.parametrize("seed", sorted(VERTEX_SEEDS), ids=lambda s: f"{s}-{VERTEX_SEEDS[s]}")
 def test_a_curved_link_near_an_obstacle_keeps_the_tool_on_its_axis(seed):
-    assert_on_axis_and_safe(campaign_metrics(seed, VERTEX_SEEDS), qp_failures=1)
+    assert_on_axis_and_safe(campaign_metrics(seed, VERTEX_SEEDS), qp_failures=0)
 
 
 # 300-run campaign (seed 10000) seeds that lowered vertex-row rooms (off-axis 7) broke: an extreme

@@ -62,6 +62,13 @@ from .config import LINK_GEOMETRIES
 __all__ = ["DistanceQuery", "LINK_GEOMETRIES", "PairDistances", "SUPPORT_POINTS", "capsule_rotations"]
 
 SUPPORT_POINTS = 4  # at most this many near vertices of a convex body per pair (support_points)
+# [m] coal's GJK/EPA tolerance per link geometry. GJK stops once its duality gap is below the
+# tolerance, and where the distance is flat along the witness (a vertex against an edge: it
+# grows as s^2 / (2 d) along the edge) that leaves the witness uncertain by sqrt(2 d tol):
+# 20 um at d = 0.24 m with 1e-9, and the row's normal by 1e-5, so the two back ends' rows,
+# started from different cached guesses, differed by 4e-9 (the Panda's link 1 above the
+# table of tests/test_native_qp.py's lockstep, cycle 91); with 1e-12 they agree to 1e-17
+GJK_TOLERANCE = {"convex": 1e-12, "capsules": 1e-9}
 # [m] scores along a diagonal this close to the largest are a tie: the first vertex (lowest
 # index) is taken, so that the two back ends' roundings (1e-16 m) pick the same one
 SUPPORT_TIE = 1e-9
@@ -133,7 +140,8 @@ class DistanceQuery:
         obstacles: convex obstacles in the base frame.
         activation_distance: [m] pairs whose pre-filter lower bound exceeds it are not
             computed (default +inf: every pair is computed).
-        gjk_tolerance: coal's GJK and EPA tolerance [m].
+        gjk_tolerance: coal's GJK and EPA tolerance [m]; default :data:`GJK_TOLERANCE` for
+            the geometry (convex bodies: 1e-12, see there; capsules: 1e-9).
         witnesses: False: distances only (``link_point``, ``normal``, ``s`` are not filled).
         geometry: ``"capsules"`` (default here) or ``"convex"`` (see the module). The
             controller's default is ``"convex"`` (:attr:`leadthrough.motion.SafetyConfig.geometry`):
@@ -153,14 +161,15 @@ class DistanceQuery:
     """
 
     def __init__(self, model, obstacles: Sequence[Obstacle], activation_distance: float = math.inf,
-                 gjk_tolerance: float = 1e-9, witnesses: bool = True, geometry: str = "capsules"):
+                 gjk_tolerance: float | None = None, witnesses: bool = True, geometry: str = "capsules"):
         if not hasattr(model, "capsules") or not hasattr(model, "pin_model"):
             raise ConfigError("model", model, "must be a RobotModel")
         obstacles = check_obstacles(obstacles)
         self.activation_distance = _activation(activation_distance)
-        tol = _checks.positive("gjk_tolerance", gjk_tolerance)
         self.witnesses = _checks.boolean("witnesses", witnesses)
         self.geometry = _checks.choice("geometry", geometry, LINK_GEOMETRIES)
+        tol = _checks.positive("gjk_tolerance", GJK_TOLERANCE[self.geometry] if gjk_tolerance is None
+                               else gjk_tolerance)
         self.model = model
         self.obstacles = obstacles
         pm = model.pin_model
