@@ -13,6 +13,7 @@ namespace leadthrough {
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kTakeoverHold = 0.8;  // TAKEOVER_HOLD (motion/safety_rows.py)
+constexpr double kTakeoverFree = 1e-4;  // [m] TAKEOVER_FREE (motion/safety_rows.py)
 inline Eigen::Vector3d cross(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {  // as _cross
   return Eigen::Vector3d(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]);
 }
@@ -221,7 +222,7 @@ void SafetyConstraints::point_rows(int P, const double* qd) {
     depth[r] = std::max(d, 0.0);
     // a convex body's row that just took over keeps kTakeoverHold of its excess, within its room
     // to the clearance itself (own_ = h + margin; capsules: own_ = h, unchanged)
-    const double held = std::max(cq - room0, 0.0) * kTakeoverHold + room0;
+    const double held = std::max(cq - room0 - kTakeoverFree, 0.0) * kTakeoverHold + room0;
     room[r] = std::min(held, std::max(own_[r] - clear_, 0.0));
     b[r] = room[r] - cq;
     link[r] = body;

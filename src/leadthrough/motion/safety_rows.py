@@ -86,6 +86,9 @@ SUPPORT_SPEED = 0.4
 # more cycle, within the room to the clearance itself (a vertex that just took over as the
 # witness, a row just switched on; see SafetyConstraints._point_rows)
 TAKEOVER_HOLD = 0.8
+# [m] the part of that excess removed within the cycle as before (no hold): a row's ordinary
+# excess (the damper's first-order drift, a sample's jitter) stays a one-cycle correction
+TAKEOVER_FREE = 1e-4
 DEFAULT_FORMULATION = "damper"
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -428,9 +431,11 @@ class SafetyConstraints:
         witness and the kept extremes below the chords, bounded by no row: the witness jumped
         to one and its row's right side fell by 2.4-2.6 mm in one cycle (10761 panda, 10422
         xarm7). :meth:`_point_rows` lets a row that approaches faster than its room allows
-        keep ``TAKEOVER_HOLD`` of the excess for a cycle, within its room to the clearance
-        itself (``_own = h + margin``: the margin absorbs it), so its rate comes down within a
-        few cycles instead of in one. Rooms lowered towards the witness's instead (off-axis
+        keep ``TAKEOVER_HOLD`` of the excess beyond ``TAKEOVER_FREE`` (0.1 mm) for a cycle,
+        within its room to the clearance itself (``_own = h + margin``: the margin absorbs
+        it), so its rate comes down within a few cycles instead of in one. (Held from the
+        first um, the excess of a witness row after five dropped samples, with the TCP held
+        still, took three relaxed cycles to come down instead of one: seed 10036 ur3.) Rooms lowered towards the witness's instead (off-axis
         7: ``d + 0.7 (h - d)``) gave the rows with almost no room that the axis speed cap
         holds as equalities (< 2 mm) on the Panda's elbow in Exp. 3 (link 4 against the box):
         several of them on one body left the one redundant degree of freedom no motion, the
@@ -511,10 +516,11 @@ class SafetyConstraints:
         # a convex body's row whose point approaches faster than its room allows (a vertex
         # that just took over as the witness, a row just switched on) keeps TAKEOVER_HOLD of
         # the excess for a cycle, within its room to the clearance itself (_own = h + margin):
-        # room = min(max(0, h - clearance), room + TAKEOVER_HOLD max(0, T_s c qd - room));
+        # room = min(max(0, h - clearance), room + TAKEOVER_HOLD max(0, T_s c qd - room - TAKEOVER_FREE));
         # the capsules' rows have _own = h (unchanged)
         held = self._held[:P]
         np.subtract(cq, rhs, out=held)
+        held -= TAKEOVER_FREE
         np.maximum(held, 0.0, out=held)
         held *= TAKEOVER_HOLD
         held += rhs
