@@ -22,8 +22,9 @@ from leadthrough.sim.plant import Plant, PlantConfig
 
 from conftest import MY_ARM_URDF
 
-# the bundled arms, and two mobile manipulators' arms given as a user's robot files
-USER_ARMS = tuple(str(Path(__file__).parent / "data" / "robots" / f) for f in ("tiago_arm.toml", "tiago_pro_left.toml"))
+# the bundled arms, and the arms of two mobile manipulators, PR2 and a humanoid given as a user's robot files
+ROBOT_FILES = Path(__file__).parent / "data" / "robots"
+USER_ARMS = tuple(str(ROBOT_FILES / f) for f in ("tiago_arm.toml", "tiago_pro_left.toml", "pr2_left.toml", "g1_left.toml"))
 ARMS = [*bundled_robot_names(), *USER_ARMS]
 HOLD_SHARE = 0.10           # of each joint's effort limit
 HOLD_DEFLECTION = 1e-3      # [rad]
@@ -154,9 +155,54 @@ def test_an_arm_that_can_barely_hold_itself_is_refused_naming_the_joint():
                                               r"gravity spring holds more than its motor alone\) or another home$"):
         robot_from_urdf(urdf, tcp=panda.tcp_frame, home=panda.home, effort_limits=weak,
                         package_dirs=panda.spec.package_dirs, locked_joints=panda.spec.locked_joints)
-    weak[j] = g[j] / (HOLDING_SHARE - 0.05)
-    robot_from_urdf(urdf, tcp=panda.tcp_frame, home=panda.home, effort_limits=weak,
-                    package_dirs=panda.spec.package_dirs, locked_joints=panda.spec.locked_joints)
+    weak[j] = g[j] / (HOLDING_SHARE - 0.05)  # holds itself; a push on top is the next check's
+    with pytest.raises(RobotModelError, match=rf"^joint '{panda.joint_names[j]}' cannot resist a normal push"):
+        robot_from_urdf(urdf, tcp=panda.tcp_frame, home=panda.home, effort_limits=weak,
+                        package_dirs=panda.spec.package_dirs, locked_joints=panda.spec.locked_joints)
+
+
+def test_an_arm_a_normal_push_overpowers_is_refused_naming_the_joint():
+    """A joint that gravity and a normal push at the tool (22 N or 1.6 N m, its worst direction)
+    need more of than its effort limit cannot keep the tool on its axis (Romeo's wrist pitch:
+    0.6 N m; its tool left the axis by 12 mm and 24 deg). Just below that need it loads."""
+    from leadthrough.robot.model import NORMAL_PUSH_FORCE, NORMAL_PUSH_TORQUE
+
+    panda = load_robot("panda")
+    q = np.array(panda.home)
+    J = panda.tcp_jacobian(q)
+    need = np.abs(panda.gravity(q)) + np.maximum(NORMAL_PUSH_FORCE * np.linalg.norm(J[:3], axis=0),
+                                                 NORMAL_PUSH_TORQUE * np.linalg.norm(J[3:], axis=0))
+    j = panda.n - 2  # a wrist joint: the push, not gravity, is most of its need
+    weak = np.array(panda.tau_max, dtype=float)
+    weak[j] = need[j] / 1.05
+    kwargs = dict(tcp=panda.tcp_frame, home=panda.home, package_dirs=panda.spec.package_dirs,
+                  locked_joints=panda.spec.locked_joints)
+    with pytest.raises(RobotModelError, match=rf"^joint '{panda.joint_names[j]}' cannot resist a normal push at "
+                                              rf"the tool: gravity and 22 N or 1.6 N m need up to {need[j]:.3g} N m "
+                                              rf"of its {weak[j]:.3g} N m effort limit at the home pose; give "
+                                              r"effort_limits in a robot file \(if the URDF understates them\), "
+                                              r"another home, or a TCP closer to the wrist$"):
+        robot_from_urdf(panda.urdf_path, effort_limits=weak, **kwargs)
+    weak[j] = need[j] / 0.95
+    robot_from_urdf(panda.urdf_path, effort_limits=weak, **kwargs)
+
+
+def test_romeos_arm_is_refused_for_its_wrist():
+    with pytest.raises(RobotModelError, match=r"^joint 'LWristPitch' cannot resist a normal push at the tool: "
+                                              r"gravity and 22 N or 1.6 N m need up to 2.05 N m of its 0.6 N m "):
+        load_robot(str(ROBOT_FILES / "romeo_left.toml"))
+
+
+def test_the_simulated_joints_deliver_the_robot_files_effort_limits():
+    """MuJoCo reads a URDF's effort as the joint's actuator force range; PR2's robot file raises
+    its shoulder lift to 100 N m (its URDF: 30 N m, the counterbalance left out). The plant used
+    to clip at 30 N m and the arm fell from its home."""
+    from leadthrough.sim.mujoco_model import build_mujoco
+
+    pr2 = load_robot(str(ROBOT_FILES / "pr2_left.toml"))
+    mj, _, _ = build_mujoco(pr2, 0.001)
+    np.testing.assert_array_equal(mj.jnt_actfrcrange, np.column_stack([-pr2.tau_max, pr2.tau_max]))
+    assert pr2.tau_max[1] == 100.0
 
 
 def test_an_arm_without_velocity_limits_is_refused_naming_the_joint_and_the_key(tmp_path):

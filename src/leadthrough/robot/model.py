@@ -30,6 +30,8 @@ from .spec import DEFAULT_ACCELERATION_LIMIT, DEFAULT_ARMATURE_ACCELERATION, Rob
 
 # an arm must hold itself at its home pose within this share of every joint's effort limit
 HOLDING_SHARE = 0.75
+# a normal push at the tool, the largest the campaign's operator gives: a force [N] or a torque [N m]
+NORMAL_PUSH_FORCE, NORMAL_PUSH_TORQUE = 22.0, 1.6
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 
@@ -174,6 +176,7 @@ class RobotModel:
         self.geometry_model = geom
         self._data = model.createData()
         self._check_holds_itself()
+        self._check_resists_a_push()
         self._convex = _SharedCache()
         self._base = _SharedCache()
 
@@ -228,6 +231,27 @@ class RobotModel:
                 f"to hold the arm against gravity at the home pose ({share[j]:.0%}; at most {HOLDING_SHARE:.0%}, "
                 "the rest is for the operator's push and for braking); give effort_limits in a robot file "
                 "(a joint with a gravity spring holds more than its motor alone) or another home")
+
+    def _check_resists_a_push(self) -> None:
+        """Every joint holds gravity plus a normal push at the tool (NORMAL_PUSH_FORCE or
+        NORMAL_PUSH_TORQUE, in its worst direction: |J_v,j| F or |J_w,j| M) at the home pose
+        within its effort limit. The controller keeps the tool on one axis by resisting the
+        push's other components; a joint the push alone overpowers cannot (Romeo's wrist,
+        0.6 N m: a 1.6 N m turn needs 2 N m of it, and the tool left its axis by 12 mm and
+        24 deg). Skipped like _check_holds_itself."""
+        if not self._home_inside:
+            return
+        J = self.tcp_jacobian(self.home)
+        push = np.maximum(NORMAL_PUSH_FORCE * np.linalg.norm(J[:3], axis=0),
+                          NORMAL_PUSH_TORQUE * np.linalg.norm(J[3:], axis=0))
+        need = np.abs(self.gravity(self.home)) + push
+        j = int(np.argmax(need / self.tau_max))
+        if need[j] > self.tau_max[j]:
+            raise RobotModelError(
+                f"joint {self.joint_names[j]!r} cannot resist a normal push at the tool: gravity and "
+                f"{NORMAL_PUSH_FORCE:g} N or {NORMAL_PUSH_TORQUE:g} N m need up to {need[j]:.3g} N m of its "
+                f"{self.tau_max[j]:.3g} N m effort limit at the home pose; give effort_limits in a robot file "
+                "(if the URDF understates them), another home, or a TCP closer to the wrist")
 
     def _check_link_inertias(self, root) -> None:
         """Every <inertial> of a link that moves is physical: mass >= 0, a symmetric inertia

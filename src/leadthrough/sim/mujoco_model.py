@@ -41,7 +41,12 @@ def build_mujoco(model: RobotModel, dt: float, obstacles=()) -> tuple[mujoco.MjM
         geom.contype = 1
         geom.conaffinity = 0
     names = [_add_obstacle_geom(spec, obstacle, f"obstacle_{i}") for i, obstacle in enumerate(obstacles)]
-    for name in model.joint_names:
+    for name, tau_max in zip(model.joint_names, model.tau_max):
+        # MuJoCo reads the URDF's effort as the joint's actuator force range; the robot file's
+        # effort_limits may differ from it, and the servo already clips at the model's
+        joint = spec.joint(name)
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.actfrcrange = [-float(tau_max), float(tau_max)]
         act = spec.add_actuator()
         act.name = f"servo_{name}"
         act.target = name

@@ -25,6 +25,7 @@ import numpy as np
 
 from ...io.robot_files import bundled_robot_names, load_robot
 from ...robot.convex import box_convex
+from ...robot.model import NORMAL_PUSH_FORCE, NORMAL_PUSH_TORQUE
 from ...sim.faults import FAULT_KINDS
 
 CLEARANCE = 0.05  # [m] every run's clearance
@@ -174,7 +175,8 @@ def random_scenario(seed: int, robot: str = "panda") -> dict:
                     axis = int(rng.choice([j for j in range(3) if j != normal]))
             vec = rng.uniform(-0.3, 0.3, 3)
             vec[axis] = sign
-            scale = rng.uniform(0.8, 1.6) if kind == "turn" else rng.uniform(8.0, 22.0)
+            scale = (rng.uniform(0.5 * NORMAL_PUSH_TORQUE, NORMAL_PUSH_TORQUE) if kind == "turn" else
+                     rng.uniform(8.0, NORMAL_PUSH_FORCE))
             seg["torque" if kind == "turn" else "force"] = (vec * scale).round(3).tolist()
             seg["orientation"] = kind == "turn"
         elif kind == "goal":
