@@ -15,16 +15,18 @@ import numpy as np
 import pytest
 
 from leadthrough.io.robot_files import bundled_robot_names, load_robot, robot_from_urdf
-from leadthrough.errors import RobotModelError
+from leadthrough.errors import ConfigError, RobotModelError
 from leadthrough.scenario import run_scenario, scenario_from_dict
 from leadthrough.scenario.pushes import PUSH_FORCE, PUSH_TORQUE, axis_pushes
 from leadthrough.sim.plant import Plant, PlantConfig
 
 from conftest import MY_ARM_URDF
 
-# the bundled arms, and the arms of two mobile manipulators, PR2 and a humanoid given as a user's robot files
+# the bundled arms, and the arms of mobile manipulators (TIAGo, TIAGo Pro, PR2, Centauro) and
+# humanoids (G1, Alex) given as a user's robot files
 ROBOT_FILES = Path(__file__).parent / "data" / "robots"
-USER_ARMS = tuple(str(ROBOT_FILES / f) for f in ("tiago_arm.toml", "tiago_pro_left.toml", "pr2_left.toml", "g1_left.toml"))
+USER_ARMS = tuple(str(ROBOT_FILES / f) for f in ("tiago_arm.toml", "tiago_pro_left.toml", "pr2_left.toml", "g1_left.toml",
+                                                 "centauro_left.toml", "alex_left.toml"))
 ARMS = [*bundled_robot_names(), *USER_ARMS]
 HOLD_SHARE = 0.10           # of each joint's effort limit
 HOLD_DEFLECTION = 1e-3      # [rad]
@@ -191,6 +193,25 @@ def test_romeos_arm_is_refused_for_its_wrist():
     with pytest.raises(RobotModelError, match=r"^joint 'LWristPitch' cannot resist a normal push at the tool: "
                                               r"gravity and 22 N or 1.6 N m need up to 2.05 N m of its 0.6 N m "):
         load_robot(str(ROBOT_FILES / "romeo_left.toml"))
+
+
+def test_a_home_near_a_singularity_is_refused(tmp_path):
+    """Centauro's arm at [-1.48, 1.57, -0.89, -0.84, -0.85, -0.14] has a smallest singular value
+    of 0.016: the observer damped its wrench estimate and not one of Exp. 1's pushes took an axis."""
+    from leadthrough.estimation.observer import DEFAULT_SINGULAR_EPS
+    from leadthrough.robot.model import HOME_SINGULAR_MIN
+
+    assert HOME_SINGULAR_MIN >= 2 * DEFAULT_SINGULAR_EPS
+    text = (ROBOT_FILES / "centauro_left.toml").read_text()
+    bad = tmp_path / "centauro_bad_home.toml"
+    bad.write_text(text.replace("home = [-2.75, 2.86, 2.01, -2.15, -0.01, 0.35]",
+                                "home = [-1.48, 1.57, -0.89, -0.84, -0.85, -0.14]"))
+    assert bad.read_text() != text
+    with pytest.raises(ConfigError, match=r"^robot.home = \[-1.48, 1.57, -0.89, -0.84, -0.85, -0.14\]: the TCP "
+                                          r"Jacobian's smallest singular value there is 0.0162 \(at least 0.08\): "
+                                          r"near a singularity the observer damps its wrench estimate and no axis "
+                                          r"is taken; choose a home away from singularities$"):
+        load_robot(str(bad))
 
 
 def test_the_simulated_joints_deliver_the_robot_files_effort_limits():

@@ -208,7 +208,7 @@ ROD_URDF = """<robot name="rod">
   </link>
   <link name="tip"/>
   <joint name="swing" type="revolute"><parent link="base"/><child link="rod"/><axis xyz="0 0 1"/>
-    <limit lower="-3" upper="3" effort="10" velocity="2"/></joint>
+    <limit lower="-3" upper="3" effort="20" velocity="2"/></joint>
   <joint name="tool" type="fixed"><parent link="rod"/><child link="tip"/><origin xyz="0.5 0 0"/></joint>
 </robot>
 """

@@ -30,6 +30,10 @@ from .spec import DEFAULT_ACCELERATION_LIMIT, DEFAULT_ARMATURE_ACCELERATION, Rob
 
 # an arm must hold itself at its home pose within this share of every joint's effort limit
 HOLDING_SHARE = 0.75
+# a home's TCP Jacobian keeps its smallest singular value above this: twice the observer's
+# default singular_eps (estimation.observer.DEFAULT_SINGULAR_EPS), below which the wrench
+# estimate is damped and the state machine takes no axis
+HOME_SINGULAR_MIN = 0.08
 # a normal push at the tool, the largest the campaign's operator gives: a force [N] or a torque [N m]
 NORMAL_PUSH_FORCE, NORMAL_PUSH_TORQUE = 22.0, 1.6
 
@@ -177,6 +181,8 @@ class RobotModel:
         self._data = model.createData()
         self._check_holds_itself()
         self._check_resists_a_push()
+        if spec.home is not None:
+            self._check_home_conditioned()
         self._convex = _SharedCache()
         self._base = _SharedCache()
 
@@ -231,6 +237,17 @@ class RobotModel:
                 f"to hold the arm against gravity at the home pose ({share[j]:.0%}; at most {HOLDING_SHARE:.0%}, "
                 "the rest is for the operator's push and for braking); give effort_limits in a robot file "
                 "(a joint with a gravity spring holds more than its motor alone) or another home")
+
+    def _check_home_conditioned(self) -> None:
+        """The robot file's home keeps the TCP Jacobian's smallest singular value >=
+        HOME_SINGULAR_MIN (Centauro's arm at a first home: 0.016; the observer damped its
+        wrench estimate, and not one of Exp. 1's six pushes took an axis)."""
+        s_min = float(np.linalg.svd(self.tcp_jacobian(self.home), compute_uv=False)[-1])
+        if s_min < HOME_SINGULAR_MIN:
+            raise ConfigError("robot.home", self.home.tolist(),
+                              f"the TCP Jacobian's smallest singular value there is {s_min:.3g} (at least "
+                              f"{HOME_SINGULAR_MIN:g}): near a singularity the observer damps its wrench "
+                              "estimate and no axis is taken; choose a home away from singularities")
 
     def _check_resists_a_push(self) -> None:
         """Every joint holds gravity plus a normal push at the tool (NORMAL_PUSH_FORCE or

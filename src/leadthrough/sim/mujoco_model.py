@@ -52,7 +52,18 @@ def build_mujoco(model: RobotModel, dt: float, obstacles=()) -> tuple[mujoco.MjM
         act.target = name
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
     try:
-        m = spec.compile()
+        try:
+            m = spec.compile()
+        except ValueError as exc:
+            if "volume is too small" not in str(exc):
+                raise
+            # the links' masses come from their <inertial> (inertiafromgeom is off), yet MuJoCo
+            # still computes each mesh's volume and refuses a flat one (Alex's finger nubs); as
+            # a shell it has an area instead. Only then: a mesh's inertia also sets the frame
+            # MuJoCo stores its vertices in, and other robots keep their bits.
+            for mesh in spec.meshes:
+                mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+            m = spec.compile()
     except ValueError as exc:
         raise RobotModelError(f"MuJoCo cannot build the simulated {model.name} from "
                               f"{model.urdf_path.name}: {_first_line(exc)}") from None
