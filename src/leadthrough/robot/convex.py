@@ -135,9 +135,30 @@ def convex_hull_shape(points: np.ndarray, name: str = "points"):
     points = np.asarray(points, dtype=float).reshape(-1, 3)
     centre = 0.5 * (points.min(axis=0) + points.max(axis=0))
     local = points - centre
-    shape, extreme, keep = coal_convex(local, ConvexHull(local))
+    hull = ConvexHull(local)
+    if max_vertex_degree(hull.simplices) > COAL_MAX_NEIGHBORS:
+        # qhull triangulates a flat face with many points on its rim as a fan from one vertex
+        # (Centauro's wheel: 566 neighbours); coal stores a vertex's neighbour count in a byte.
+        # A joggled hull has simplicial facets only (its triangles join the same points; the
+        # coordinates given to coal are the points' own): 38 there.
+        hull = ConvexHull(local, qhull_options="QJ")
+        if max_vertex_degree(hull.simplices) > COAL_MAX_NEIGHBORS:
+            raise ValueError(f"collision geometry {name!r}: its convex hull has a vertex with more than "
+                             f"{COAL_MAX_NEIGHBORS} neighbours, more than coal takes")
+    shape, extreme, keep = coal_convex(local, hull)
     radius = float(np.max(np.linalg.norm(extreme, axis=1)))
     return shape, centre, radius, extreme, keep
+
+
+COAL_MAX_NEIGHBORS = 255  # coal::Convex keeps a vertex's neighbour count in an unsigned char
+
+
+def max_vertex_degree(simplices: np.ndarray) -> int:
+    """The most edges any vertex of the triangles ``simplices`` (t, 3) has."""
+    tri = np.asarray(simplices, dtype=np.int64)
+    edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    edges = np.unique(np.sort(edges, axis=1), axis=0)
+    return int(np.bincount(edges.ravel()).max()) if len(edges) else 0
 
 
 def coal_convex(points: np.ndarray, hull):
