@@ -141,6 +141,8 @@ class LeadThroughController:
         self.plain = plain(adm.mass, adm.damping, adm.inertia, adm.rot_damping, dt=dt)
         self.motion = MotionStage(model, dt, cfg.motion, cfg.safety, tuple(obstacles), recorder=recorder,
                                   backend=cfg.backend)
+        # references within the effort limits (motion/torque_rows.py)
+        self.motion.use_effort_limits(observer_model or model, self.observer.friction, self.observer.residual_raw)
         self.kin = self.motion.kin
         self.references = self.motion.references
         self.rest_posture = None

@@ -10,6 +10,7 @@ acceleration along Gamma [m/s^2 or rad/s^2]::
          |(J qd + dt (Jdot qd + (J + dt Jdot) u))_i| <= v_max, w_max  each twist component (26d)
          d_v . v_{k+1} <= v_max,  d_w . w_{k+1} <= w_max   along the current motion (26d)
          E u <= f                                              obstacle rows, SafetyRows (26f)
+         tau_lo - c <= B u <= tau_hi - c              effort limits, TorqueRows (torque_rows.py)
 
 with s_{k+1} = s_k + dt sd_k + dt^2/2 a and sd_{k+1} = sd_k + dt a (so the cost depends on a
 only; it is divided by dt^2 to keep H well scaled), P = I - Gamma Gamma^T: the closed-loop
@@ -24,6 +25,10 @@ with the reference update (28), (29) the twist of the next cycle is
 J(q_{k+1}) qd_{k+1} = J qd + dt (Jdot qd + (J + dt Jdot) u) + O(dt^2), so this is the
 acceleration that produces it; the plain J u leaves an O(dt) error per cycle that the CLIK
 must then correct (measured: off-axis drift 5x larger over 0.2 m).
+
+The effort rows (n rows after the obstacle rows, only with :attr:`MotionQP.torque_rows` set)
+are a "should": when the QP is infeasible with them, :meth:`MotionQP.solve` solves it again
+without them before any fallback.
 
 When this QP is infeasible, :class:`~leadthrough.motion.relaxed_qp.RelaxedMotionQP` solves it
 with a slack on (26b); :class:`~leadthrough.motion.stage.MotionStage` runs the sequence.
@@ -63,7 +68,10 @@ class MotionQP:
         self.v_max, self.w_max = config.v_max, config.w_max
         self.max_obstacle_rows = max_obstacle_rows
         self._twist_limit = np.r_[np.full(3, self.v_max), np.full(3, self.w_max)] * (1.0 - SPEED_MARGIN)
-        self.qp = QP(n + 1, TASK_ROWS + max_obstacle_rows)
+        self.qp = QP(n + 1, TASK_ROWS + max_obstacle_rows + n)
+        self.torque_rows = None  # TorqueRows (torque_rows.py): the effort rows (attach_torque_rows)
+        self._torque_q = None  # [rad] the references' position array the rows are evaluated at
+        self._torque_start = -1  # the effort rows' first row this cycle (-1: none)
         self.qp.H[:n, :n] = 2.0 * REGULARIZATION * np.eye(n)
         self._solver = make_backend(config.qp_backend)
         self._warm: QPSolution | None = None
@@ -76,6 +84,12 @@ class MotionQP:
 
     def reset_warm_start(self) -> None:
         self._warm = None
+
+    def attach_torque_rows(self, rows, q_ref: np.ndarray) -> None:
+        """Add the effort rows ``rows`` (TorqueRows), evaluated at the references whose
+        position array [rad] (updated in place) is ``q_ref``, to every build."""
+        self.torque_rows = rows
+        self._torque_q = q_ref
 
     def build(self, kin, qd: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray, task: TaskTarget,
               obstacle_A: np.ndarray | None, obstacle_b: np.ndarray | None, cap: float) -> QP:
@@ -100,7 +114,11 @@ class MotionQP:
         np.multiply(kin.Jdot, dt, out=J_next)
         J_next += kin.J
         qp = self.qp
-        qp.set_rows(TASK_ROWS + m_obs)
+        torque = self.torque_rows
+        m_torque = n if torque is not None and torque.update(self._torque_q, qd, u_lower, u_upper) else 0
+        if torque is not None and not m_torque:
+            torque.held = False
+        qp.set_rows(TASK_ROWS + m_obs + m_torque)
         A = qp.A
         A[:6, :n] = J_next
         A[:6, n] = -gamma
@@ -118,7 +136,14 @@ class MotionQP:
             A[TASK_ROWS:, :n] = obstacle_A
             A[TASK_ROWS:, n] = 0.0
             qp.lower[TASK_ROWS:] = -np.inf
-            qp.upper[TASK_ROWS:] = obstacle_b
+            qp.upper[TASK_ROWS:TASK_ROWS + m_obs] = obstacle_b
+        self._torque_start = -1
+        if m_torque:
+            start = self._torque_start = TASK_ROWS + m_obs
+            A[start:, :n] = torque.A
+            A[start:, n] = 0.0
+            qp.lower[start:] = torque.lower
+            qp.upper[start:] = torque.upper
         qp.x_lower[:n] = u_lower
         qp.x_upper[:n] = u_upper
         self._task_cost_and_bounds(qp, task, has_task, qd, cap)
@@ -129,6 +154,16 @@ class MotionQP:
         sol = self._solver.solve(self.qp, self._warm)
         if self._recorder is not None:
             self._recorder.record(self.qp, sol, tag="motion", cycle=cycle)
+        start = self._torque_start
+        if start >= 0:
+            self.torque_rows.held = sol.ok
+            if not sol.ok:  # the effort rows are a "should": (26) again without them
+                qp = self.qp
+                qp.lower[start:] = -np.inf
+                qp.upper[start:] = np.inf
+                sol = self._solver.solve(qp, None)
+                if self._recorder is not None:
+                    self._recorder.record(qp, sol, tag="motion", cycle=cycle)
         self._warm = sol if sol.ok else None
         return sol
 

@@ -12,6 +12,9 @@ it from the commanded TCP speed, 0 at rest): a pull at rest would move the joint
 the operator has let go (a Panda whose elbow an obstacle had pushed aside turned joints 1 and 3
 back at up to 0.2 rad/s for seconds), and the posture comes back over the next guided motion.
 Solved only when the arm is redundant (n > 6).
+
+With effort rows (:attr:`RedundancyQP.torque_rows`, torque_rows.py) the problem keeps them too,
+after the obstacle rows, whenever the motion QP's u0 kept them (``held``): u0 is then feasible.
 """
 
 from __future__ import annotations
@@ -24,7 +27,8 @@ from ..qp import QP, QPSolution, make_backend
 class RedundancyQP:
     def __init__(self, n: int, dt: float, max_obstacle_rows: int, backend: str, recorder=None):
         self.n = n
-        self.qp = QP(n, 6 + max_obstacle_rows)
+        self.qp = QP(n, 6 + max_obstacle_rows + n)
+        self.torque_rows = None  # TorqueRows (torque_rows.py), filled by the motion QP's build
         self.qp.H[:] = dt * np.eye(n)
         self._solver = make_backend(backend)
         self._warm: QPSolution | None = None
@@ -53,8 +57,10 @@ class RedundancyQP:
         """J_next = J + dt Jdot at the references (q [rad], qd [rad/s]); u0 the motion QP's
         solution [rad/s^2], which satisfies every constraint of (27)."""
         m_obs = 0 if obstacle_A is None else obstacle_A.shape[0]
+        torque = self.torque_rows
+        m_torque = self.n if torque is not None and torque.held else 0
         rq = self.qp
-        rq.set_rows(6 + m_obs)
+        rq.set_rows(6 + m_obs + m_torque)
         rq.g[:] = qd
         gain = self.rest_gain * self.pull_scale
         if gain and self.q_rest is not None:
@@ -68,7 +74,12 @@ class RedundancyQP:
         if m_obs:
             rq.A[6:] = obstacle_A
             rq.lower[6:] = -np.inf
-            rq.upper[6:] = obstacle_b
+            rq.upper[6:6 + m_obs] = obstacle_b
+        if m_torque:
+            start = 6 + m_obs
+            rq.A[start:] = torque.A
+            rq.lower[start:] = torque.lower
+            rq.upper[start:] = torque.upper
         rq.x_lower[:] = u_lower
         rq.x_upper[:] = u_upper
         sol = self._solver.solve(rq, self._warm)

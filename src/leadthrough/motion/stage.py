@@ -136,7 +136,7 @@ class MotionStage:
             from .native_qp import native_qps
             qps = native_qps()
         self.qp = qps[0](n, dt, config, max_obstacle_rows=max_rows, recorder=recorder)
-        self.relaxed = qps[1](n, TASK_ROWS + max_rows, config.qp_backend, recorder)
+        self.relaxed = qps[1](n, TASK_ROWS + max_rows + n, config.qp_backend, recorder)  # + n: effort rows
         self.redundancy = qps[2](n, dt, max_rows, config.qp_backend, recorder) if n > 6 else None
         self.braking = qps[3](n, dt, max_rows, config.qp_backend, recorder)
         self.cap = Cap(self.bounds.q_min_inner, self.bounds.q_max_inner, self.qd_max, self.qdd_max, dt,
@@ -163,6 +163,18 @@ class MotionStage:
         self.bounds.reset(self.references.q)
         self.kin.update(self.references.q, self.references.qd)
         self.reset_warm_start()
+
+    def use_effort_limits(self, model: RobotModel, friction, residual: np.ndarray) -> None:
+        """Keep the references within the effort limits (torque_rows.py) in (26) and (27), with
+        the observer's ``model`` and ``friction`` and its untared residual ``residual`` [N m]
+        (an array it updates in place)."""
+        from .torque_rows import TorqueRows
+        if not hasattr(self.qp, "attach_torque_rows"):
+            return
+        rows = TorqueRows(model, friction, residual)
+        self.qp.attach_torque_rows(rows, self.references.q)
+        if self.redundancy is not None:
+            self.redundancy.torque_rows = rows
 
     def set_rest_posture(self, q_rest: np.ndarray | None, gain: float) -> None:
         """The posture [rad] the redundancy QP pulls the null space towards, gain [1/s]."""
