@@ -51,6 +51,7 @@ nanobind_add_module(_native NB_STATIC NOMINSIZE
   # the QPs (26), (27) and their fallbacks, solved by DAQP's C code
   src/native/qp.cpp src/native/motion_qp.cpp src/native/relaxed_qp.cpp src/native/braking_qp.cpp
   src/native/redundancy_qp.cpp src/native/bind_qp.cpp ${DAQP_C_SOURCES}
+  src/native/torque_rows.cpp src/native/bind_torque_rows.cpp
   # admittance, joint bounds (26c), references (28, 29), kinematics, the axis speed cap, the task
   src/native/admittance.cpp src/native/joint_bounds.cpp src/native/references.cpp src/native/kinematics.cpp
   src/native/axis_speed_cap.cpp src/native/task.cpp

@@ -208,7 +208,7 @@ void bind_qp(nb::module_& m) {
              const std::size_t n = r.n;
              need_shape(J_next, 6, n, "J_next");
              for (const In1* a : {&q, &qd, &u0, &u_lower, &u_upper}) need_size(*a, n, "q, qd, u0, u_lower and u_upper");
-             const int m_obs = obstacle_rows(obstacle_A, obstacle_b, r.n, r.qp.max_rows - 6);
+             const int m_obs = obstacle_rows(obstacle_A, obstacle_b, r.n, r.qp.max_rows - 6 - r.n);
              CountingScope scope;
              return r.solve(J_next.data(), q.data(), qd.data(), u0.data(), u_lower.data(), u_upper.data(),
                             data_or_null(obstacle_A), data_or_null(obstacle_b), m_obs);

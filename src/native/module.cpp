@@ -22,6 +22,7 @@ void bind_blocks(nb::module_& m);   // bind_blocks.cpp: admittance, joint bounds
 
 
 void bind_qp(nb::module_& m);  // bind_qp.cpp
+void bind_torque_rows(nb::module_& m);  // bind_torque_rows.cpp: the effort-limit rows of (26), (27)
 void bind_stage(nb::module_& m);  // bind_stage.cpp: the motion stage in one call
 void bind_supervisor(nb::module_& m);  // bind_supervisor.cpp: the safety supervisor
 void bind_controller(nb::module_& m);  // bind_controller.cpp: the whole controller cycle in one call
@@ -38,6 +39,7 @@ NB_MODULE(_native, m) {
   bind_blocks(m);
 
   bind_qp(m);
+  bind_torque_rows(m);
   bind_stage(m);
   bind_supervisor(m);
   bind_controller(m);

@@ -14,9 +14,9 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 
 MotionQP::MotionQP(int n_, double dt_, const MotionQPConfig& config_, int max_obstacle_rows_)
     : n(n_), dt(dt_), config(config_), max_obstacle_rows(max_obstacle_rows_),
-      qp(n_ + 1, kTaskRows + max_obstacle_rows_), rhs{}, J_next(6 * (std::size_t)n_, 0.0), pred_{},
-      solver_(n_ + 1, kTaskRows + max_obstacle_rows_), sol_(n_ + 1, kTaskRows + max_obstacle_rows_),
-      warm_(n_ + 1, kTaskRows + max_obstacle_rows_) {
+      qp(n_ + 1, kTaskRows + max_obstacle_rows_ + n_), rhs{}, J_next(6 * (std::size_t)n_, 0.0), pred_{},
+      solver_(n_ + 1, kTaskRows + max_obstacle_rows_ + n_), sol_(n_ + 1, kTaskRows + max_obstacle_rows_ + n_),
+      warm_(n_ + 1, kTaskRows + max_obstacle_rows_ + n_) {
   for (int i = 0; i < 3; ++i) {
     twist_limit_[i] = config.v_max * (1.0 - kSpeedMargin);
     twist_limit_[3 + i] = config.w_max * (1.0 - kSpeedMargin);
@@ -50,7 +50,10 @@ QP& MotionQP::build(const KinematicsView& kin, const double* qd, const double* u
     J_next[k] = kin.Jdot[k] * dt;
     J_next[k] += kin.J[k];
   }
-  qp.set_rows(kTaskRows + m_obs);
+  TorqueRows* torque = torque_rows;
+  const int m_torque = torque != nullptr && torque->update(torque_q_, qd, u_lower, u_upper) ? n : 0;
+  if (torque != nullptr && m_torque == 0) torque->held = false;
+  qp.set_rows(kTaskRows + m_obs + m_torque);
   double* lower = qp.lower();
   double* upper = qp.upper();
   for (int r = 0; r < 6; ++r) {
@@ -80,6 +83,17 @@ QP& MotionQP::build(const KinematicsView& kin, const double* qd, const double* u
       upper[kTaskRows + r] = obstacle_b[r];
     }
   }
+  torque_start_ = -1;
+  if (m_torque) {
+    const int start = torque_start_ = kTaskRows + m_obs;
+    for (int r = 0; r < n; ++r) {
+      double* a = qp.a(start + r);
+      for (int j = 0; j < n; ++j) a[j] = torque->A[(std::size_t)r * n + j];
+      a[n] = 0.0;
+      lower[start + r] = torque->lower[r];
+      upper[start + r] = torque->upper[r];
+    }
+  }
   for (int j = 0; j < n; ++j) {
     qp.x_lower()[j] = u_lower[j];
     qp.x_upper()[j] = u_upper[j];
@@ -91,6 +105,17 @@ QP& MotionQP::build(const KinematicsView& kin, const double* qd, const double* u
 
 const QPSolution& MotionQP::solve() {
   solver_.solve(qp, has_warm_ ? &warm_ : nullptr, sol_);
+  const int start = torque_start_;
+  if (start >= 0) {
+    torque_rows->held = sol_.ok();
+    if (!sol_.ok()) {  // the effort rows are a "should": (26) again without them
+      for (int r = start; r < qp.m; ++r) {
+        qp.lower()[r] = -kInf;
+        qp.upper()[r] = kInf;
+      }
+      solver_.solve(qp, nullptr, sol_);
+    }
+  }
   if (sol_.ok()) {
     std::swap(sol_, warm_);
     has_warm_ = true;

@@ -4,6 +4,7 @@
 #include <vector>
 
 #include "qp.hpp"
+#include "torque_rows.hpp"
 
 namespace leadthrough {
 
@@ -46,11 +47,18 @@ class MotionQP {
             const TaskTargetView& task, const double* obstacle_A, const double* obstacle_b, int m_obs,
             double cap);
   const QPSolution& solve();
+  // add the effort rows (torque_rows.hpp), evaluated at the references' position q_ref [rad]
+  // (updated in place), to every build; nullptr: none
+  void attach_torque_rows(TorqueRows* rows, const double* q_ref) {
+    torque_rows = rows;
+    torque_q_ = q_ref;
+  }
 
   const int n;
   const double dt;
   const MotionQPConfig config;
   const int max_obstacle_rows;
+  TorqueRows* torque_rows = nullptr;
   QP qp;
   double rhs[6];
   std::vector<double> J_next;  // (6, n) J + dt Jdot
@@ -60,6 +68,8 @@ class MotionQP {
   void task_cost_and_bounds(const TaskTargetView& task, bool has_task, const double* qd, double cap);
   double twist_limit_[6];
   double pred_[6];
+  const double* torque_q_ = nullptr;
+  int torque_start_ = -1;  // the effort rows' first row this cycle (-1: none)
   DaqpBackend solver_;
   QPSolution sol_, warm_;
   bool has_warm_ = false;
@@ -124,6 +134,7 @@ class RedundancyQP {
 
   const int n;
   QP qp;
+  TorqueRows* torque_rows = nullptr;  // filled by the motion QP's build; kept while held
   std::vector<double> q_rest;
   bool has_rest = false;
   double rest_gain = 0.0;

@@ -12,8 +12,8 @@ constexpr double kInf = std::numeric_limits<double>::infinity();
 }
 
 RedundancyQP::RedundancyQP(int n_, double dt, int max_obstacle_rows)
-    : n(n_), qp(n_, 6 + max_obstacle_rows), q_rest(n_, 0.0), solver_(n_, 6 + max_obstacle_rows),
-      sol_(n_, 6 + max_obstacle_rows), warm_(n_, 6 + max_obstacle_rows), pull_(n_, 0.0) {
+    : n(n_), qp(n_, 6 + max_obstacle_rows + n_), q_rest(n_, 0.0), solver_(n_, 6 + max_obstacle_rows + n_),
+      sol_(n_, 6 + max_obstacle_rows + n_), warm_(n_, 6 + max_obstacle_rows + n_), pull_(n_, 0.0) {
   for (int i = 0; i < n; ++i)
     for (int j = 0; j < n; ++j) qp.H[(std::size_t)i * n + j] = i == j ? dt : 0.0;
 }
@@ -29,7 +29,9 @@ void RedundancyQP::set_pull_scale(double scale) { pull_scale = std::min(std::max
 const QPSolution& RedundancyQP::solve(const double* J_next, const double* q, const double* qd, const double* u0,
                                       const double* u_lower, const double* u_upper, const double* obstacle_A,
                                       const double* obstacle_b, int m_obs) {
-  qp.set_rows(6 + m_obs);
+  const TorqueRows* torque = torque_rows;
+  const int m_torque = torque != nullptr && torque->held ? n : 0;
+  qp.set_rows(6 + m_obs + m_torque);
   for (int j = 0; j < n; ++j) qp.g[j] = qd[j];
   const double gain = rest_gain * pull_scale;
   if (gain != 0.0 && has_rest) {
@@ -54,6 +56,15 @@ const QPSolution& RedundancyQP::solve(const double* J_next, const double* q, con
     for (int j = 0; j < n; ++j) a[j] = obstacle_A[(std::size_t)r * n + j];
     qp.lower()[6 + r] = -kInf;
     qp.upper()[6 + r] = obstacle_b[r];
+  }
+  if (m_torque) {
+    const int start = 6 + m_obs;
+    for (int r = 0; r < n; ++r) {
+      double* a = qp.a(start + r);
+      for (int j = 0; j < n; ++j) a[j] = torque->A[(std::size_t)r * n + j];
+      qp.lower()[start + r] = torque->lower[r];
+      qp.upper()[start + r] = torque->upper[r];
+    }
   }
   for (int j = 0; j < n; ++j) {
     qp.x_lower()[j] = u_lower[j];

@@ -146,6 +146,7 @@ class MotionStage:
         self._redundancy_b = np.zeros(max_rows)
         self._no_rows = (None, None)
         self._native = None  # the one-call stage (native_stage.py)
+        self.torque_rows = None  # the effort rows (use_effort_limits)
         if single_call and backend == "native" and config.qp_backend == "daqp" and recorder is None:
             from .native_stage import NativeStage
             self._native = NativeStage(self)
@@ -168,13 +169,16 @@ class MotionStage:
         """Keep the references within the effort limits (torque_rows.py) in (26) and (27), with
         the observer's ``model`` and ``friction`` and its untared residual ``residual`` [N m]
         (an array it updates in place)."""
-        from .torque_rows import TorqueRows
-        if not hasattr(self.qp, "attach_torque_rows"):
-            return
-        rows = TorqueRows(model, friction, residual)
-        self.qp.attach_torque_rows(rows, self.references.q)
-        if self.redundancy is not None:
-            self.redundancy.torque_rows = rows
+        from .torque_rows import NativeTorqueRows, TorqueRows
+        if hasattr(self.qp, "attach_torque_rows"):  # the Python QPs (the specification)
+            rows = TorqueRows(model, friction, residual)
+            self.qp.attach_torque_rows(rows, self.references.q)
+            if self.redundancy is not None:
+                self.redundancy.torque_rows = rows
+        else:  # the native QPs (native_qp.py): filled in C++
+            rows = NativeTorqueRows(model, friction, residual)
+            rows.attach(self.qp, self.references.q, self.redundancy)
+        self.torque_rows = rows
 
     def set_rest_posture(self, q_rest: np.ndarray | None, gain: float) -> None:
         """The posture [rad] the redundancy QP pulls the null space towards, gain [1/s]."""

@@ -91,3 +91,43 @@ class TorqueRows:
         np.minimum(self.lower, self._f, out=self.lower)
         np.maximum(self.upper, self._f, out=self.upper)
         return bool(np.isfinite(self.upper.sum() + self.lower.sum() + self.A.sum()))
+
+
+class NativeTorqueRows:
+    """:class:`TorqueRows` in the native core (``src/native/torque_rows.cpp``), same arguments
+    and attributes; :meth:`attach` hands it to the native motion and redundancy QPs, which then
+    fill and keep the rows in C++ (no Python per cycle)."""
+
+    def __init__(self, model: RobotModel, friction, residual: np.ndarray, margin: float = EFFORT_MARGIN):
+        if not 0.0 <= margin < 1.0:
+            from ..errors import ConfigError
+            raise ConfigError("torque_rows.margin", margin, "must be in [0, 1)")
+        from ..robot.native import NativeRobot, load_native
+        self.n = model.n
+        self.model = model
+        self.friction = friction
+        self.residual = residual
+        self._robot = NativeRobot(model)
+        self._core = load_native().TorqueRows(
+            self._robot.core, np.asarray(model.tau_max, dtype=float), float(margin),
+            np.asarray(friction.viscous, dtype=float), np.asarray(friction.static, dtype=float),
+            np.asarray(friction.velocity_eps, dtype=float) * np.ones(model.n), residual)
+        self.tau_max = np.asarray(model.tau_max, dtype=float) * (1.0 - margin)
+        self.A = self._core.view_A()
+        self.lower = self._core.view_lower()
+        self.upper = self._core.view_upper()
+        self._attached = ()
+
+    held = property(lambda self: self._core.held, lambda self, v: setattr(self._core, "held", bool(v)))
+
+    def update(self, q: np.ndarray, qd: np.ndarray, u_lower: np.ndarray, u_upper: np.ndarray) -> bool:
+        """See TorqueRows.update."""
+        return self._core.update(q, qd, u_lower, u_upper)
+
+    def attach(self, motion_qp, q_ref: np.ndarray, redundancy_qp=None) -> None:
+        """Add the rows to the native motion QP ``motion_qp`` (NativeMotionQP) at the references'
+        position array q_ref [rad] (a view of the native references) and to ``redundancy_qp``."""
+        from ..robot.native import load_native
+        load_native().attach_torque_rows(motion_qp._core, self._core, q_ref,
+                                         None if redundancy_qp is None else redundancy_qp._core)
+        self._attached = (motion_qp, q_ref, redundancy_qp)  # keeps q_ref alive with the rows
