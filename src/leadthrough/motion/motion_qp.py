@@ -133,9 +133,9 @@ class MotionQP:
         np.subtract(self._twist_limit, self._pred, out=qp.upper[6:12])
         self._speed_norm_rows(A, qp, kin.twist)
         if m_obs:
-            A[TASK_ROWS:, :n] = obstacle_A
-            A[TASK_ROWS:, n] = 0.0
-            qp.lower[TASK_ROWS:] = -np.inf
+            A[TASK_ROWS:TASK_ROWS + m_obs, :n] = obstacle_A
+            A[TASK_ROWS:TASK_ROWS + m_obs, n] = 0.0
+            qp.lower[TASK_ROWS:TASK_ROWS + m_obs] = -np.inf
             qp.upper[TASK_ROWS:TASK_ROWS + m_obs] = obstacle_b
         self._torque_start = -1
         if m_torque:

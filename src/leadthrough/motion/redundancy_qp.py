@@ -72,8 +72,8 @@ class RedundancyQP:
         rq.lower[:6] = self._Ju0
         rq.upper[:6] = self._Ju0
         if m_obs:
-            rq.A[6:] = obstacle_A
-            rq.lower[6:] = -np.inf
+            rq.A[6:6 + m_obs] = obstacle_A
+            rq.lower[6:6 + m_obs] = -np.inf
             rq.upper[6:6 + m_obs] = obstacle_b
         if m_torque:
             start = 6 + m_obs
