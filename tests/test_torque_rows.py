@@ -109,3 +109,28 @@ def test_the_commanded_torque_stays_within_the_limits_and_an_overpowering_push_i
     assert (need <= rows.upper + 1e-7).all() and (need >= rows.lower - 1e-7).all()
     c = tau_hi - rows.upper  # the rows' c = C qd + G + F - r, where not widened
     assert (np.abs(need + c) <= tau_hi + 1e-6).all()
+
+
+def test_both_back_ends_solve_the_same_with_the_rows_held_and_dropped():
+    model = model_for("talos_arm")
+    q0 = np.array([0.9856, -0.42407, -1.51565, -0.22179, 0.67126, 0.44813])
+    answers = {}
+    for backend in BACKENDS:
+        stage = MotionStage(model, 0.004, backend=backend, single_call=False)
+        residual = np.zeros(model.n)
+        stage.use_effort_limits(model, resolve_friction(model, "nominal"), residual)
+        stage.reset(q0)
+        target = stage.task_target()
+        lo, hi = stage.bounds.update(stage.references.q, stage.references.qd)
+        out = []
+        for sign, push in ((1.0, -2.0), (1.0, 2.0), (-1.0, -2.0), (-1.0, 2.0), (1.0, 0.0)):
+            target.error[:] = 0.0
+            target.error[2] = sign * 1e-4
+            residual[:] = 0.0
+            residual[0] = push * model.tau_max[0]
+            result = stage.solve(lo, hi, target, None, None)
+            out.append((int(result.status), bool(stage.torque_rows.held), result.u.copy()))
+        answers[backend] = out
+    for (s_py, h_py, u_py), (s_nat, h_nat, u_nat) in zip(answers["python"], answers["native"]):
+        assert (s_py, h_py) == (s_nat, h_nat)
+        np.testing.assert_allclose(u_nat, u_py, rtol=1e-7, atol=1e-9)
