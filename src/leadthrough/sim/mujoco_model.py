@@ -41,13 +41,29 @@ def build_mujoco(model: RobotModel, dt: float, obstacles=()) -> tuple[mujoco.MjM
         geom.contype = 1
         geom.conaffinity = 0
     names = [_add_obstacle_geom(spec, obstacle, f"obstacle_{i}") for i, obstacle in enumerate(obstacles)]
-    for name in model.joint_names:
+    for name, tau_max in zip(model.joint_names, model.tau_max):
+        # MuJoCo reads the URDF's effort as the joint's actuator force range; the robot file's
+        # effort_limits may differ from it, and the servo already clips at the model's
+        joint = spec.joint(name)
+        joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        joint.actfrcrange = [-float(tau_max), float(tau_max)]
         act = spec.add_actuator()
         act.name = f"servo_{name}"
         act.target = name
         act.trntype = mujoco.mjtTrn.mjTRN_JOINT
     try:
-        m = spec.compile()
+        try:
+            m = spec.compile()
+        except ValueError as exc:
+            if "volume is too small" not in str(exc):
+                raise
+            # the links' masses come from their <inertial> (inertiafromgeom is off), yet MuJoCo
+            # still computes each mesh's volume and refuses a flat one (Alex's finger nubs); as
+            # a shell it has an area instead. Only then: a mesh's inertia also sets the frame
+            # MuJoCo stores its vertices in, and other robots keep their bits.
+            for mesh in spec.meshes:
+                mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL
+            m = spec.compile()
     except ValueError as exc:
         raise RobotModelError(f"MuJoCo cannot build the simulated {model.name} from "
                               f"{model.urdf_path.name}: {_first_line(exc)}") from None
