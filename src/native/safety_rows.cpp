@@ -12,6 +12,8 @@ namespace leadthrough {
 
 namespace {
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kTakeoverHold = 0.8;  // TAKEOVER_HOLD (motion/safety_rows.py)
+constexpr double kTakeoverFree = 1e-4;  // [m] TAKEOVER_FREE (motion/safety_rows.py)
 inline Eigen::Vector3d cross(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {  // as _cross
   return Eigen::Vector3d(a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]);
 }
@@ -62,7 +64,7 @@ void SafetyConstraints::finish(int rows) {
   segment_ = RowMat3::Zero(2 * k, 3);
   const int point_rows_max = k * m * (1 + DistanceQuery::kSupportPoints);
   points_ = normals_ = RowMat3::Zero(point_rows_max, 3);
-  heights_ = Eigen::VectorXd::Zero(point_rows_max);
+  heights_ = own_ = Eigen::VectorXd::Zero(point_rows_max);
   row_body_.assign(point_rows_max, 0);
   row_end_.assign(point_rows_max, -1);
   c_ = cdot_ = Eigen::VectorXd::Zero(n);
@@ -124,6 +126,8 @@ int SafetyConstraints::update(const double* q, const double* qd) {
       }
       row += got;
     }
+    // every row's held room is bounded by its room to the clearance itself (_damper_convex)
+    for (int r = 0; r < row; ++r) own_[r] = heights_[r] + margin_;
     point_rows(row, qd);
     return count = row;
   }
@@ -180,6 +184,7 @@ int SafetyConstraints::damper_rows(int P, const double* qd) {
       ++row;
     }
   }
+  own_.head(row) = heights_.head(row);
   point_rows(row, qd);
   for (int r = 0; r < row; ++r) end[r] = row_end_[r];
   return row;
@@ -213,8 +218,12 @@ void SafetyConstraints::point_rows(int P, const double* qd) {
       A(r, j) = c * dt_;
     }
     const double d = clear_ - heights_[r];
-    room[r] = std::max(-d, 0.0);
+    const double room0 = std::max(-d, 0.0);
     depth[r] = std::max(d, 0.0);
+    // a convex body's row that just took over keeps kTakeoverHold of its excess, within its room
+    // to the clearance itself (own_ = h + margin; capsules: own_ = h, unchanged)
+    const double held = std::max(cq - room0 - kTakeoverFree, 0.0) * kTakeoverHold + room0;
+    room[r] = std::min(held, std::max(own_[r] - clear_, 0.0));
     b[r] = room[r] - cq;
     link[r] = body;
     vertex[r] = -1;

@@ -79,7 +79,16 @@ __all__ = ["ACTIVATION_SPEED", "DEFAULT_FORMULATION", "FORMULATIONS", "LINK_GEOM
 
 FORMULATIONS = OBSTACLE_FORMULATIONS
 SUPPORT_BAND = 0.005  # [m] at least: near vertices of convex bodies (see SafetyConstraints._damper_convex)
-SUPPORT_ROOM = 0.01  # [m] pairs with less room than this to the clearance (+ margin) get vertex rows
+# [m/s] a convex body's near-vertex rows switch on where they allow every point speed up to this
+# (T_s SUPPORT_SPEED from clearance + margin, see SafetyConstraints._damper_convex)
+SUPPORT_SPEED = 0.4
+# share of the excess of a convex body's row's approach rate over its room it may keep for one
+# more cycle, within the room to the clearance itself (a vertex that just took over as the
+# witness, a row just switched on; see SafetyConstraints._point_rows)
+TAKEOVER_HOLD = 0.8
+# [m] the part of that excess removed within the cycle as before (no hold): a row's ordinary
+# excess (the damper's first-order drift, a sample's jitter) stays a one-cycle correction
+TAKEOVER_FREE = 1e-4
 DEFAULT_FORMULATION = "damper"
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -193,9 +202,10 @@ class SafetyConstraints:
                        else _checks.non_negative("margin", margin))
         self._clear = self.clearance + self.margin  # what the rows keep
         # convex bodies: vertices this close to the obstacle's supporting plane get rows too,
-        # for pairs closer than this to the clearance
+        # for pairs closer than _support_below [m] (see _damper_convex; the native rows take
+        # the same bound)
         self.support_band = max(SUPPORT_BAND, self.margin)
-        self._support_below = self._clear + SUPPORT_ROOM
+        self._support_below = self._clear + self.braking_time * SUPPORT_SPEED
         if activation_distance is None:
             activation_distance = default_activation_distance(self.clearance, self.braking_time,
                                                               self.dt, self.margin)
@@ -249,6 +259,8 @@ class SafetyConstraints:
         self._points = np.zeros((rows_max, 3))   # convex rows: the point, its normal, its height
         self._normals = np.zeros((rows_max, 3))
         self._heights = np.zeros(rows_max)
+        self._own = np.zeros(rows_max)        # each row's ceiling height: its held room's bound
+        self._held = np.zeros(rows_max)
         self._row_body = np.zeros(rows_max, dtype=int)
         self._nw = np.zeros((rows_max, 3))      # p x n per row
         self._cw = np.zeros((rows_max, n))      # scratch for (p x n) . J_w
@@ -346,7 +358,7 @@ class SafetyConstraints:
         lower bound of that end's capsule-surface distance, as a convex body's vertex rows),
         if ``h`` is within the activation distance: like a pair's own row, an end's row
         appears where it allows every point speed up to ``ACTIVATION_SPEED``. (Ends added
-        only for pairs within ``SUPPORT_ROOM`` of the clearance appeared already violated,
+        only for pairs within 1 cm of the clearance appeared already violated,
         their end approaching at 7.8 cm/s where the damper allowed 5: seed 10107 ur10.)
 
         A segment parallel to a face or an edge (the xarm7's link 6 along a box edge, the
@@ -394,19 +406,40 @@ class SafetyConstraints:
                     self._distance[row] = d
                     self._end[row] = e
                     row += 1
+        self._own[:row] = self._heights[:row]
         self._point_rows(row, qd, data)
         return row
 
     def _damper_convex(self, dist: PairDistances, sel, links, obst, qd, data) -> int:
         """Damper rows for convex bodies: one at each pair's witness and, for pairs within
-        ``SUPPORT_ROOM`` of the clearance (+ margin), one at each vertex that could take over as
-        the witness (within ``support_band`` of the obstacle's supporting plane,
-        :meth:`DistanceQuery.support_points`), all from the joint Jacobians.
+        ``braking_time * SUPPORT_SPEED`` of the clearance (+ margin), one at each vertex that
+        could take over as the witness (within ``support_band`` of the obstacle's supporting
+        plane, :meth:`DistanceQuery.support_points`), all from the joint Jacobians, every
+        row with the room of its own point's height ``h`` (the vertex's distance to the
+        obstacle is at least h: no row is tighter than its point needs).
 
         A single witness row lets a flat face pivot about the witness, and the next cycle's
         witness (the face's other corner) then has approached: the rows flip from corner to
         corner, and in closed loop the distance ratchets below the clearance or the QP turns
-        infeasible. The vertex rows bound every near corner's approach to the plane."""
+        infeasible. The vertex rows bound every near corner's approach to the plane.
+
+        Switched on ``T_s SUPPORT_SPEED`` (8 cm at T_s = 0.2 s) from the clearance, where
+        they allow every point speed up to ``SUPPORT_SPEED``, not 1 cm: rows switched on
+        there appeared violated (campaign seeds 10734 xarm7, 10977 and 10593 panda).
+
+        A curved hull (the Panda's link 3, the xArm7's link 4) has vertices between the
+        witness and the kept extremes below the chords, bounded by no row: the witness jumped
+        to one and its row's right side fell by 2.4-2.6 mm in one cycle (10761 panda, 10422
+        xarm7). :meth:`_point_rows` lets a row that approaches faster than its room allows
+        keep ``TAKEOVER_HOLD`` of the excess beyond ``TAKEOVER_FREE`` (0.1 mm) for a cycle,
+        within its room to the clearance itself (``_own = h + margin``: the margin absorbs
+        it), so its rate comes down within a few cycles instead of in one. (Held from the
+        first um, the excess of a witness row after five dropped samples, with the TCP held
+        still, took three relaxed cycles to come down instead of one: seed 10036 ur3.) Rooms lowered towards the witness's instead (off-axis
+        7: ``d + 0.7 (h - d)``) gave the rows with almost no room that the axis speed cap
+        holds as equalities (< 2 mm) on the Panda's elbow in Exp. 3 (link 4 against the box):
+        several of them on one body left the one redundant degree of freedom no motion, the
+        cap fell to 0 and the goal pull stopped 9-10 cm short."""
         query = self.query
         points, normals, heights, body = self._points, self._normals, self._heights, self._row_body
         P = sel.size
@@ -417,7 +450,7 @@ class SafetyConstraints:
         self._obstacle[:P] = obst
         self._distance[:P] = heights[:P]
         row = P
-        # pairs about to bind: their near vertices too
+        # pairs about to bind: their near vertices too, each with its own height
         for r in np.flatnonzero(heights[:P] < self._support_below).tolist():
             count = query.support_points(int(sel[r]), self.support_band, points[row:], heights[row:])
             if count:
@@ -427,6 +460,8 @@ class SafetyConstraints:
                 self._obstacle[row:end] = self._obstacle[r]
                 self._distance[row:end] = self._distance[r]
                 row = end
+        # every row's held room is bounded by its room to the clearance itself (the margin)
+        np.add(heights[:row], self.margin, out=self._own[:row])
         self._point_rows(row, qd, data)
         return row
 
@@ -476,8 +511,24 @@ class SafetyConstraints:
         np.negative(depth, out=rhs)
         np.maximum(rhs, 0.0, out=rhs)
         np.maximum(depth, 0.0, out=depth)
-        np.dot(c, qd, out=self._b[:P])
-        np.subtract(rhs, self._b[:P], out=self._b[:P])
+        cq = self._b[:P]
+        np.dot(c, qd, out=cq)
+        # a convex body's row whose point approaches faster than its room allows (a vertex
+        # that just took over as the witness, a row just switched on) keeps TAKEOVER_HOLD of
+        # the excess for a cycle, within its room to the clearance itself (_own = h + margin):
+        # room = min(max(0, h - clearance), room + TAKEOVER_HOLD max(0, T_s c qd - room - TAKEOVER_FREE));
+        # the capsules' rows have _own = h (unchanged)
+        held = self._held[:P]
+        np.subtract(cq, rhs, out=held)
+        held -= TAKEOVER_FREE
+        np.maximum(held, 0.0, out=held)
+        held *= TAKEOVER_HOLD
+        held += rhs
+        own = self._own[:P]
+        np.subtract(own, self._clear, out=own)
+        np.maximum(own, 0.0, out=own)
+        np.minimum(held, own, out=rhs)
+        np.subtract(rhs, cq, out=self._b[:P])
         c *= self.dt
         self._link[:P] = self._row_body[:P]
 
