@@ -148,9 +148,10 @@ def test_ctrl_c_keeps_every_finished_run_and_resume_completes_it(reference, tmp_
     err = stderr.decode(errors="replace")
     assert "Traceback" not in err and stdout == b""
     lines = [line for line in re.split(r"[\r\n]", err) if line.strip() and not line.startswith("campaign:")]
-    if backend == "ray" and proc.returncode == 1 and not lines:
+    if backend == "ray" and proc.returncode == 1 and not any(line.startswith("leadthrough") for line in lines):
         # known (docs/campaign.md section 4): the group's SIGINT also ends Ray's local daemons, and
-        # Ray's core in the driver may exit(1) while it shuts down, after campaign.json is written
+        # Ray's core in the driver may exit(1) while it shuts down, after campaign.json is written;
+        # when it aborts on its own gRPC thread it prints its C++ stack itself (no line of ours)
         pass
     else:
         assert proc.returncode == 130, err[-2000:]
