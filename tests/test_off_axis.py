@@ -273,21 +273,14 @@ def test_the_axis_brakes_as_fast_as_a_row_with_room_shrinks(seed):
 # clearance already violated (10734 xarm7: 73 off-axis, 3 fallbacks; 10977 panda: 35, 2; 10593
 # panda: 27, 1). Now they switch on 8 cm from the clearance, and a row that approaches faster
 # than its room allows keeps 0.8 of the excess for a cycle (within its room to the clearance).
-VERTEX_SEEDS = {10422: "xarm7", 10593: "panda", 10734: "xarm7", 10761: "panda", 10977: "panda"}
+# And the 300-run campaign's seeds that lowered vertex-row rooms (off-axis 7) broke: an extreme
+# of the near-vertex rows replaced by a vertex outside the last rows' hull, approaching faster
+# than its row's room allowed (10033 panda, link 2: 0 -> 15 off-axis cycles, 2 relaxed; 10110
+# xarm7: 0 -> 5 relaxed); a row keeps TAKEOVER_HOLD of its excess for a cycle.
+VERTEX_SEEDS = {10033: "panda", 10110: "xarm7", 10422: "xarm7", 10593: "panda", 10734: "xarm7",
+                10761: "panda", 10977: "panda"}
 
 
 @pytest.mark.parametrize("seed", sorted(VERTEX_SEEDS), ids=lambda s: f"{s}-{VERTEX_SEEDS[s]}")
 def test_a_curved_link_near_an_obstacle_keeps_the_tool_on_its_axis(seed):
     assert_on_axis_and_safe(campaign_metrics(seed, VERTEX_SEEDS), qp_failures=0)
-
-
-# 300-run campaign (seed 10000) seeds that lowered vertex-row rooms (off-axis 7) broke: an extreme
-# of the near-vertex rows replaced by a vertex outside the last rows' hull, approaching faster
-# than its row's room allowed (10033 panda, link 2: 0 -> 15 off-axis cycles, 2 relaxed; 10110
-# xarm7: 0 -> 5 relaxed); a row keeps TAKEOVER_HOLD of its excess for a cycle.
-TAKEOVER_SEEDS = {10033: "panda", 10110: "xarm7"}
-
-
-@pytest.mark.parametrize("seed", sorted(TAKEOVER_SEEDS), ids=lambda s: f"{s}-{TAKEOVER_SEEDS[s]}")
-def test_a_vertex_that_takes_over_near_an_obstacle_keeps_the_tool_on_its_axis(seed):
-    assert_on_axis_and_safe(campaign_metrics(seed, TAKEOVER_SEEDS), qp_failures=0)
