@@ -38,6 +38,14 @@ from ..robot.model import RobotModel
 EFFORT_MARGIN = 0.05  # the share of each effort limit left to the servo's feedback
 
 
+def reduced_limits(model: RobotModel, margin: float) -> np.ndarray:
+    """tau_max (1 - margin) [N m]: the effort the rows give the references; margin in [0, 1)."""
+    if not 0.0 <= margin < 1.0:
+        from ..errors import ConfigError
+        raise ConfigError("torque_rows.margin", margin, "must be in [0, 1)")
+    return np.asarray(model.tau_max, dtype=float) * (1.0 - margin)
+
+
 class TorqueRows:
     """The rows tau_lo - c <= B u <= tau_hi - c (n rows), refilled by :meth:`update`.
 
@@ -52,14 +60,11 @@ class TorqueRows:
     """
 
     def __init__(self, model: RobotModel, friction, residual: np.ndarray, margin: float = EFFORT_MARGIN):
-        if not 0.0 <= margin < 1.0:
-            from ..errors import ConfigError
-            raise ConfigError("torque_rows.margin", margin, "must be in [0, 1)")
         self.n = n = model.n
         self.model = model
         self.friction = friction
         self.residual = residual
-        self.tau_max = np.asarray(model.tau_max, dtype=float) * (1.0 - margin)
+        self.tau_max = reduced_limits(model, margin)
         self.A = np.zeros((n, n))
         self.lower = np.zeros(n)
         self.upper = np.zeros(n)
@@ -99,9 +104,6 @@ class NativeTorqueRows:
     fill and keep the rows in C++ (no Python per cycle)."""
 
     def __init__(self, model: RobotModel, friction, residual: np.ndarray, margin: float = EFFORT_MARGIN):
-        if not 0.0 <= margin < 1.0:
-            from ..errors import ConfigError
-            raise ConfigError("torque_rows.margin", margin, "must be in [0, 1)")
         from ..robot.native import NativeRobot, load_native
         self.n = model.n
         self.model = model
@@ -112,7 +114,7 @@ class NativeTorqueRows:
             self._robot.core, np.asarray(model.tau_max, dtype=float), float(margin),
             np.asarray(friction.viscous, dtype=float), np.asarray(friction.static, dtype=float),
             np.asarray(friction.velocity_eps, dtype=float) * np.ones(model.n), residual)
-        self.tau_max = np.asarray(model.tau_max, dtype=float) * (1.0 - margin)
+        self.tau_max = reduced_limits(model, margin)
         self.A = self._core.view_A()
         self.lower = self._core.view_lower()
         self.upper = self._core.view_upper()
