@@ -168,7 +168,7 @@ class RobotModel:
         self.home = _checks.frozen_array(np.zeros(self.n) if spec.home is None else
                                          _checks.vector("robot.home", spec.home, self.n))
         # (a robot given no home may have its zero pose outside its limits)
-        self._home_inside = bool(np.all((self.home >= self.q_min) & (self.home <= self.q_max)))
+        home_inside = bool(np.all((self.home >= self.q_min) & (self.home <= self.q_max)))
         if spec.home is not None:
             self.check_within_limits("robot.home", self.home)
         self.link_names = tuple(f.name for f in model.frames if f.type == pin.FrameType.BODY)
@@ -179,10 +179,12 @@ class RobotModel:
         self.pin_model = model
         self.geometry_model = geom
         self._data = model.createData()
-        self._check_holds_itself()
-        self._check_resists_a_push()
-        if spec.home is not None:
-            self._check_home_conditioned()
+        if home_inside:  # (a real robot given no home starts where it is measured)
+            g, J = np.abs(self.gravity(self.home)), self.tcp_jacobian(self.home)
+            self._check_holds_itself(g)
+            self._check_resists_a_push(g, J)
+            if spec.home is not None:
+                self._check_home_conditioned(J)
         self._convex = _SharedCache()
         self._base = _SharedCache()
 
@@ -220,15 +222,12 @@ class RobotModel:
             raise ConfigError(field, np.asarray(q).tolist(), f"joint {self.joint_names[j]} = {q[j]:g} rad "
                               f"is outside [{self.q_min[j]:g}, {self.q_max[j]:g}]")
 
-    def _check_holds_itself(self) -> None:
+    def _check_holds_itself(self, g: np.ndarray) -> None:
         """Every joint holds the arm against gravity at the home pose within HOLDING_SHARE of
         its effort limit: an arm that needs (nearly) all of it only to stand (a URDF that leaves
         out a gravity spring, e.g. Baxter's shoulder: 92 %) gives way to any push and falls.
         Not checked for a robot given no home whose zero pose lies outside its limits (a real
-        robot's session starts where it is measured)."""
-        if not self._home_inside:
-            return
-        g = np.abs(self.gravity(self.home))
+        robot's session starts where it is measured). g: |G(home)| [N m]."""
         share = g / self.tau_max
         j = int(np.argmax(share))
         if share[j] > HOLDING_SHARE:
@@ -238,30 +237,27 @@ class RobotModel:
                 "the rest is for the operator's push and for braking); give effort_limits in a robot file "
                 "(a joint with a gravity spring holds more than its motor alone) or another home")
 
-    def _check_home_conditioned(self) -> None:
+    def _check_home_conditioned(self, J: np.ndarray) -> None:
         """The robot file's home keeps the TCP Jacobian's smallest singular value >=
         HOME_SINGULAR_MIN (Centauro's arm at a first home: 0.016; the observer damped its
         wrench estimate, and not one of Exp. 1's six pushes took an axis)."""
-        s_min = float(np.linalg.svd(self.tcp_jacobian(self.home), compute_uv=False)[-1])
+        s_min = float(np.linalg.svd(J, compute_uv=False)[-1])
         if s_min < HOME_SINGULAR_MIN:
             raise ConfigError("robot.home", self.home.tolist(),
                               f"the TCP Jacobian's smallest singular value there is {s_min:.3g} (at least "
                               f"{HOME_SINGULAR_MIN:g}): near a singularity the observer damps its wrench "
                               "estimate and no axis is taken; choose a home away from singularities")
 
-    def _check_resists_a_push(self) -> None:
+    def _check_resists_a_push(self, g: np.ndarray, J: np.ndarray) -> None:
         """Every joint holds gravity plus a normal push at the tool (NORMAL_PUSH_FORCE or
         NORMAL_PUSH_TORQUE, in its worst direction: |J_v,j| F or |J_w,j| M) at the home pose
         within its effort limit. The controller keeps the tool on one axis by resisting the
         push's other components; a joint the push alone overpowers cannot (Romeo's wrist,
         0.6 N m: a 1.6 N m turn needs 2 N m of it, and the tool left its axis by 12 mm and
-        24 deg). Skipped like _check_holds_itself."""
-        if not self._home_inside:
-            return
-        J = self.tcp_jacobian(self.home)
+        24 deg). g: |G(home)| [N m], J: the TCP Jacobian at home."""
         push = np.maximum(NORMAL_PUSH_FORCE * np.linalg.norm(J[:3], axis=0),
                           NORMAL_PUSH_TORQUE * np.linalg.norm(J[3:], axis=0))
-        need = np.abs(self.gravity(self.home)) + push
+        need = g + push
         j = int(np.argmax(need / self.tau_max))
         if need[j] > self.tau_max[j]:
             raise RobotModelError(
