@@ -191,21 +191,27 @@ def adversarial(rng: np.random.Generator, n: int) -> np.ndarray:
     return np.where(rng.random(n) < 0.5, SPECIAL[rng.integers(0, SPECIAL.size, n)], wide)
 
 
+BAD_TIMES = ("same", "back", "nan", "inf", "-inf", "late")  # not advancing, out of order, not a number, late
+SAMPLE = st.tuples(st.sampled_from(["plausible", "plausible", "garbage", "mixed"]),  # kind
+                   st.booleans(), st.sampled_from(BAD_TIMES),  # a good time stamp, else which bad one
+                   st.booleans(), st.booleans())  # enabled, orientation
+
+
 @settings(max_examples=10_000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(data=st.data())
-def test_random_and_adversarial_measurements_never_raise(panda, controller, data):
+@given(seed=st.integers(0, 2 ** 63 - 1), samples=st.lists(SAMPLE, min_size=1, max_size=6))
+def test_random_and_adversarial_measurements_never_raise(panda, controller, seed, samples):
     """Every example is a new session (reset) with time increasing by one period per sample,
     unless the draw corrupts it; plausible samples are a continuous walk near home.
-    Hypothesis draws each sample's kind, time and flags; the vectors come from a generator
-    it seeds (drawing 21 floats a sample element by element cost 90 % of the test's time)."""
+    Hypothesis draws each sample's kind, time and flags in one strategy; the vectors come from
+    a generator it seeds (drawing 21 floats a sample element by element, or each flag through
+    ``st.data()``, cost most of the test's time)."""
     n = panda.n
     controller.reset(panda.home)
     meas = Measurement.zeros(n)
     q = np.array(panda.home)
     t = 0.0  # the latest finite time stamp so far
-    rng = np.random.default_rng(data.draw(st.integers(0, 2 ** 63 - 1)))
-    for k in range(data.draw(st.integers(1, 6))):
-        mode = data.draw(st.sampled_from(["plausible", "plausible", "garbage", "mixed"]))
+    rng = np.random.default_rng(seed)
+    for mode, good_time, bad_time, enabled, orientation in samples:
         if mode == "plausible":
             q = q + rng.uniform(-1e-3, 1e-3, n)
             meas.q[:] = q
@@ -216,15 +222,16 @@ def test_random_and_adversarial_measurements_never_raise(panda, controller, data
                 arr[:] = adversarial(rng, n)
             if mode == "mixed":
                 meas.q[:] = q
-        good_time = data.draw(st.booleans()) or mode == "plausible"
+        good_time = good_time or mode == "plausible"
         if good_time:
             meas.t = t = t + DT
-        else:  # not advancing, out of order, not a number, or late (samples were missed)
-            meas.t = data.draw(st.sampled_from([t, t - DT, np.nan, np.inf, -np.inf, t + 10 * DT]))
+        else:
+            meas.t = {"same": t, "back": t - DT, "nan": np.nan, "inf": np.inf, "-inf": -np.inf,
+                      "late": t + 10 * DT}[bad_time]
             if np.isfinite(meas.t) and meas.t > t:  # an arriving sample's time counts, held or not
                 t = meas.t
-        meas.enabled = data.draw(st.booleans())
-        meas.orientation = data.draw(st.booleans())
+        meas.enabled = enabled
+        meas.orientation = orientation
         stopped_before = controller.supervisor.stopped
         cmd = controller.step(meas)
         assert np.all(np.isfinite(cmd.q_ref)) and np.all(np.isfinite(cmd.qd_ref))
