@@ -274,4 +274,30 @@ int DistanceQuery::support_points(int pair, double band, double* points, double*
   return count_near;
 }
 
+int DistanceQuery::leading_point(int pair, const double* direction, double band, double* point,
+                                 double* height) const {
+  // DistanceQuery.leading_point: the vertices and heights support_points left in world_, heights_
+  const int i = pair / m;
+  const int p = static_cast<int>(bodies[i].vertices.rows());
+  if (capsules || p == 0) return -1;
+  const RowMat3& world = world_[i];
+  const Eigen::VectorXd& h = heights_[i];
+  const double limit = distance[pair] + band;
+  double best = -kInf;
+  for (int v = 0; v < p; ++v) {
+    if (h[v] <= limit) continue;
+    best = std::max(best, world(v, 0) * direction[0] + world(v, 1) * direction[1] + world(v, 2) * direction[2]);
+  }
+  if (best == -kInf) return -1;
+  for (int v = 0; v < p; ++v) {  // the first vertex within kSupportTie of the largest score
+    if (h[v] <= limit) continue;
+    if (world(v, 0) * direction[0] + world(v, 1) * direction[1] + world(v, 2) * direction[2] >= best - kSupportTie) {
+      for (int c = 0; c < 3; ++c) point[c] = world(v, c);
+      *height = h[v];
+      return v;
+    }
+  }
+  return -1;
+}
+
 }  // namespace leadthrough

@@ -59,6 +59,10 @@ class DistanceQuery {
   void compute_from_kinematics(const pinocchio::Data& data);
   // support_points: writes up to kSupportPoints points and heights; returns the count
   int support_points(int pair, double band, double* points, double* heights);
+  // leading_point: of the body's vertices farther than band from the supporting plane, the one
+  // farthest along direction (3), from the last support_points call for pair; writes its point
+  // (3) and height; returns its index or -1
+  int leading_point(int pair, const double* direction, double band, double* point, double* height) const;
 
   double activation_distance;
   bool witnesses, capsules;

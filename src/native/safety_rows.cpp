@@ -62,7 +62,7 @@ void SafetyConstraints::finish(int rows) {
   frame_jacobian_ = Mat6X::Zero(6, n);
   seg_jacobian_.assign(2 * k, Eigen::Matrix<double, 3, Eigen::Dynamic>::Zero(3, n));
   segment_ = RowMat3::Zero(2 * k, 3);
-  const int point_rows_max = k * m * (1 + DistanceQuery::kSupportPoints);
+  const int point_rows_max = k * m * (2 + DistanceQuery::kSupportPoints);  // + the leading vertex
   points_ = normals_ = RowMat3::Zero(point_rows_max, 3);
   heights_ = own_ = Eigen::VectorXd::Zero(point_rows_max);
   row_body_.assign(point_rows_max, 0);
@@ -117,7 +117,8 @@ int SafetyConstraints::update(const double* q, const double* qd) {
     int row = P;
     for (int r = 0; r < P; ++r) {  // pairs about to bind: their near vertices too
       if (!(heights_[r] < support_below_)) continue;
-      const int got = query.support_points(sel_[r], support_band_, points_.row(row).data(), heights_.data() + row);
+      int got = query.support_points(sel_[r], support_band_, points_.row(row).data(), heights_.data() + row);
+      got += leading_vertex(sel_[r], r, row + got, qd);
       for (int e = row; e < row + got; ++e) {
         normals_.row(e) = normals_.row(r);
         row_body_[e] = row_body_[r];
@@ -188,6 +189,27 @@ int SafetyConstraints::damper_rows(int P, const double* qd) {
   point_rows(row, qd);
   for (int r = 0; r < row; ++r) end[r] = row_end_[r];
   return row;
+}
+
+int SafetyConstraints::leading_vertex(int pair, int r, int row, const double* qd) {
+  // SafetyConstraints._leading_vertex: the row at the body's vertex outside the support band
+  // whose own damper has the least slack h - clear - T_s n . v_p, if that is below the band;
+  // the vertex farthest along g = n + T_s n x omega
+  const Mat6X& J = data_.J;
+  const int body = row_body_[r];
+  Eigen::Matrix<double, 6, 1> twist = Eigen::Matrix<double, 6, 1>::Zero();  // (v_o, omega) of the body
+  for (int j = 0; j < n; ++j) twist += (support_(body, j) * qd[j]) * J.col(j);
+  const Eigen::Vector3d nr = normals_.row(r).transpose();
+  const Eigen::Vector3d w = twist.tail<3>();
+  Eigen::Vector3d g = cross(nr, w);
+  for (int c = 0; c < 3; ++c) g[c] = g[c] * braking_time_ + nr[c];
+  double* point = points_.row(row).data();
+  if (query.leading_point(pair, g.data(), support_band_, point, heights_.data() + row) < 0) return 0;
+  // n . v_p = n . v_o + p . (n x omega)
+  const double rate = nr[0] * twist[0] + nr[1] * twist[1] + nr[2] * twist[2] +
+                      point[0] * (nr[1] * w[2] - nr[2] * w[1]) + point[1] * (nr[2] * w[0] - nr[0] * w[2]) +
+                      point[2] * (nr[0] * w[1] - nr[1] * w[0]);
+  return heights_[row] - clear_ - braking_time_ * rate <= support_band_ ? 1 : 0;
 }
 
 void SafetyConstraints::point_rows(int P, const double* qd) {

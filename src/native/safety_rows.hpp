@@ -46,6 +46,8 @@ class SafetyConstraints {
   int vertex_rows(int P, const double* qd);
   void fill_segments();
   void point_rows(int P, const double* qd);
+  // the row at pair's leading vertex (witness row r) written at `row`: 1, or 0 (none)
+  int leading_vertex(int pair, int r, int row, const double* qd);
 
   const Robot& robot_;
   pinocchio::Data data_;

@@ -204,6 +204,7 @@ class DistanceQuery:
                                for b in self.bodies]
         self._world_vertices = [None if v is None else np.zeros_like(v) for v in self._body_vertices]
         self._heights = [None if v is None else np.zeros(len(v)) for v in self._body_vertices]
+        self._scores = [None if v is None else np.zeros(len(v)) for v in self._body_vertices]
         self._tangent = np.zeros((3, 2))
         # support_points' tangent basis: each body's longest and second longest axis (ties: the lower)
         self._tangent_axes = [(0, 1) if v is None else tuple(
@@ -488,6 +489,30 @@ class DistanceQuery:
         points[:count] = world[near]
         heights[:count] = h[near]
         return count
+
+    def leading_point(self, pair: int, direction: np.ndarray, band: float, points: np.ndarray,
+                      heights: np.ndarray) -> int:
+        """Of a convex body's vertices farther than ``band`` [m] from the obstacle's supporting
+        plane (those :meth:`support_points` leaves out), the one farthest along ``direction``
+        (a 3-vector, base frame). Reads the vertices and heights of the last
+        :meth:`support_points` call for ``pair``, which must come first. Scores within
+        :data:`SUPPORT_TIE` of the largest are a tie, won by the lowest vertex index (as in
+        :meth:`support_points`). Writes the vertex [m] (base frame) into ``points[0]`` and
+        its height above the plane [m] into ``heights[0]``; returns its index, or -1 (no
+        such vertex; capsules and curved primitives have none)."""
+        i = pair // self.m
+        if not self.bodies or self._body_vertices[i] is None:
+            return -1
+        world, scores, h = self._world_vertices[i], self._scores[i], self._heights[i]
+        np.dot(world, direction, out=scores)
+        scores[h <= self._dist_flat[pair] + band] = -math.inf
+        best = float(scores.max())
+        if best == -math.inf:
+            return -1
+        v = int(np.argmax(scores >= best - SUPPORT_TIE))
+        points[0] = world[v]
+        heights[0] = h[v]
+        return v
 
     def _repair_normal(self, n: np.ndarray, nn: float, i: int, j: int) -> np.ndarray:
         if math.isfinite(nn) and nn > 0.25:

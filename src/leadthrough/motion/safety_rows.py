@@ -231,8 +231,8 @@ class SafetyConstraints:
         self._vertices = [np.ascontiguousarray(o.vertices, dtype=float) for o in self.obstacles]
         if self.formulation == "vertex":
             self.max_rows = k * sum(2 * len(v) for v in self._vertices)
-        elif self.geometry == "convex":  # the witness and up to SUPPORT_POINTS near vertices per pair
-            self.max_rows = k * m * (1 + SUPPORT_POINTS)
+        elif self.geometry == "convex":  # the witness, up to SUPPORT_POINTS near vertices and the leading one per pair
+            self.max_rows = k * m * (2 + SUPPORT_POINTS)
         else:  # the witness and the segment's two ends per pair
             self.max_rows = k * m * 3
         n = self.n
@@ -255,7 +255,7 @@ class SafetyConstraints:
         for i, joint in enumerate(self.query.body_joint.tolist()):
             for j in pm.supports[joint][1:]:
                 self._support[i, pm.joints[j].idx_v] = 1.0
-        rows_max = k * m * (1 + SUPPORT_POINTS)
+        rows_max = k * m * (2 + SUPPORT_POINTS)
         self._points = np.zeros((rows_max, 3))   # convex rows: the point, its normal, its height
         self._normals = np.zeros((rows_max, 3))
         self._heights = np.zeros(rows_max)
@@ -271,6 +271,9 @@ class SafetyConstraints:
         self._rad = np.zeros(rows_max)
         self._vp = np.zeros((rows_max, 3))
         self._wv = np.zeros((rows_max, 3))
+        self._lead_qd = np.zeros(n)        # _leading_vertex: qd on the body's joints, its twist
+        self._lead_twist = np.zeros(6)
+        self._lead_direction = np.zeros(3)
         if self.formulation == "vertex":
             # row labels of one pair's block, tiled for up to k pairs: sliced, never rebuilt
             self._vertex_index = [np.tile(np.arange(len(v)), 2 * k) for v in self._vertices]
@@ -452,7 +455,9 @@ class SafetyConstraints:
         row = P
         # pairs about to bind: their near vertices too, each with its own height
         for r in np.flatnonzero(heights[:P] < self._support_below).tolist():
-            count = query.support_points(int(sel[r]), self.support_band, points[row:], heights[row:])
+            pair = int(sel[r])
+            count = query.support_points(pair, self.support_band, points[row:], heights[row:])
+            count += self._leading_vertex(pair, r, row + count, qd, data)
             if count:
                 end = row + count
                 normals[row:end] = normals[r]
@@ -464,6 +469,47 @@ class SafetyConstraints:
         np.add(heights[:row], self.margin, out=self._own[:row])
         self._point_rows(row, qd, data)
         return row
+
+    def _leading_vertex(self, pair: int, r: int, row: int, qd: np.ndarray, data) -> int:
+        """The row of pair ``pair`` (witness row ``r``) at its body's *leading vertex*, written
+        at ``row``: of the vertices outside the support band, the one whose own damper row has
+        the least slack at the current velocity, if that slack is below the band; returns 1
+        (a row) or 0.
+
+        A vertex's slack ``h - clear - T_s n . v_p`` (``clear`` = clearance + margin, ``v_p =
+        v_o + omega x p``) is affine in its position: ``n . p_obstacle - clear - T_s n . v_o
+        - p . (n + T_s n x omega)``, least at the vertex farthest along ``g = n + T_s n x
+        omega`` (:meth:`DistanceQuery.leading_point`). A body that turns brings a vertex far
+        from the plane towards it faster than the witness approaches: PR2's upper arm,
+        rolling at 1.5 rad/s as (27) moved the elbow aside from a box (campaign seed 74 of
+        the user arms), brought a vertex 2 cm off the plane at 0.24 m/s, its own damper
+        violated by up to 2 cm while it had no row; it entered the 5 mm band with its row
+        at -12.8 mm, a deceleration no joint could give in one cycle, and (26) fell back for
+        3 cycles (64 off-axis cycles). Switched on while its slack is still within the band
+        (the slack changes by well under 1 mm per cycle), the row is an ordinary damper
+        row."""
+        i = int(self._row_body[r])
+        qm, twist = self._lead_qd, self._lead_twist
+        np.multiply(self._support[i], qd, out=qm)
+        np.dot(data.J, qm, out=twist)                      # (v_o, omega) of the body
+        n = self._normals[r]
+        g = self._lead_direction
+        _cross(n[None], twist[None, 3:], g[None])          # n x omega
+        g *= self.braking_time
+        g += n
+        point = self._points[row:row + 1]
+        height = self._heights[row:row + 1]
+        if self.query.leading_point(pair, g, self.support_band, point, height) < 0:
+            return 0
+        p = point[0]
+        nx, ny, nz = n.tolist()
+        vx, vy, vz = twist[:3].tolist()
+        wx, wy, wz = twist[3:].tolist()
+        px, py, pz = p.tolist()
+        # n . v_p = n . v_o + p . (n x omega)
+        rate = (nx * vx + ny * vy + nz * vz + px * (ny * wz - nz * wy) + py * (nz * wx - nx * wz)
+                + pz * (nx * wy - ny * wx))
+        return 1 if float(height[0]) - self._clear - self.braking_time * rate <= self.support_band else 0
 
     def _point_rows(self, P: int, qd: np.ndarray, data) -> None:
         """Damper rows at the first P points (``_points``, base frame, fixed to the bodies
