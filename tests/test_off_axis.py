@@ -24,7 +24,12 @@ Two causes, each with a test that fails without its fix:
   appeared violated (seeds 10422, 10593, 10734, 10761, 10977): near-vertex rows now switch on
   8 cm from the clearance, each with its own height's room, and a row that approaches faster
   than its room allows (a vertex that took over as the witness) keeps 0.8 of the excess for a
-  cycle, within its room to the clearance itself (also 10033, 10110).
+  cycle, within its room to the clearance itself (also 10033, 10110);
+* a turning convex link brought a vertex far from the obstacle's supporting plane towards it
+  faster than its own damper allowed, with no row until it entered the near-vertex band, its
+  row then beyond what the joints could correct in a cycle (user-arm seed 74, PR2's upper arm
+  rolling as the redundancy moved the elbow aside: 3 fallbacks, 64 off-axis cycles): the
+  body's leading vertex now has a row once its own damper's slack is within the band.
 """
 
 from __future__ import annotations
@@ -34,7 +39,9 @@ import math
 import numpy as np
 import pytest
 
-from leadthrough.apps.campaign.draw import default_robots, model_for, random_scenario, robot_for
+from pathlib import Path
+
+from leadthrough.apps.campaign.draw import default_robots, model_for, random_scenario, robot_for, robot_spec
 from leadthrough.motion.axis_speed_cap import AXIS_SPEED_SHARE, BRAKING_SHARE, AxisSpeedCap
 from leadthrough.motion.task_target import TaskTarget
 from leadthrough.scenario.runner import run_scenario
@@ -284,3 +291,30 @@ VERTEX_SEEDS = {10033: "panda", 10110: "xarm7", 10422: "xarm7", 10593: "panda", 
 @pytest.mark.parametrize("seed", sorted(VERTEX_SEEDS), ids=lambda s: f"{s}-{VERTEX_SEEDS[s]}")
 def test_a_curved_link_near_an_obstacle_keeps_the_tool_on_its_axis(seed):
     assert_on_axis_and_safe(campaign_metrics(seed, VERTEX_SEEDS), qp_failures=0)
+
+
+# 120-run campaign on the user arms (seed 0, the robot files of tests/test_arms.py's USER_ARMS,
+# in that order): 74 pr2_left, Translate Z past a box. The redundancy moved the elbow aside by
+# rolling the upper arm (joint 3 at 1.5 rad/s), which brought a vertex of its hull 2 cm off the
+# box's supporting plane towards it at 0.24 m/s, its own damper violated by up to 2 cm with no
+# row; it entered the 5 mm near-vertex band with its row at -12.8 mm, 64.8 mm from the box, a
+# deceleration no joint could give in one cycle: braking, braking, relaxed (before: 64 off-axis
+# cycles, 3 fallbacks, both back ends). The body's leading vertex (the one whose own damper has
+# the least slack, outside the band) now has a row once that slack is within the band; 74 keeps
+# one relaxed cycle elsewhere (the axis cap at 3.89 s, 0 off-axis cycles).
+USER_ARM_FILES = ("tiago_arm", "tiago_pro_left", "pr2_left", "g1_left", "centauro_left", "alex_left")
+LEADING_VERTEX_SEEDS = {74: "pr2_left"}
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+@pytest.mark.parametrize("seed", sorted(LEADING_VERTEX_SEEDS), ids=lambda s: f"{s}-{LEADING_VERTEX_SEEDS[s]}")
+def test_a_turning_link_s_far_vertex_has_a_row_before_it_binds(seed, backend):
+    files = Path(__file__).parent / "data" / "robots"
+    robots = [robot_spec(str(files / f"{name}.toml")) for name in USER_ARM_FILES]
+    robot = robot_for(seed, robots)
+    assert Path(robot).stem == LEADING_VERTEX_SEEDS[seed]
+    scenario = random_scenario(seed, robot)
+    scenario["controller"]["backend"] = backend
+    metrics = run_scenario(scenario_from_dict(scenario), model=model_for(robot)).metrics
+    assert metrics["min_obstacle_distance"] >= metrics["clearance"] - 1e-3
+    assert_on_axis_and_safe(metrics, qp_failures=1)

@@ -537,7 +537,10 @@ def test_convex_support_points_bound_the_vertices_distance(panda, obstacles):
             d = coal.distance(point, coal.Transform3s(np.eye(3), sc._points[r]), obstacle.geometry,
                               obstacle.transform, req, res)
             assert heights[r] <= d + 1e-9
-            assert heights[r] <= rows.distance[r] + sc.support_band + 1e-12
+            # a near vertex (within the band of the plane) or, at rest, the leading vertex,
+            # whose own row's slack h - clearance - margin is within the band
+            assert (heights[r] <= rows.distance[r] + sc.support_band + 1e-12
+                    or heights[r] - sc.clearance - sc.margin <= sc.support_band + 1e-12)
 
 
 def test_vertex_rows_need_capsules(panda, obstacles):
