@@ -29,7 +29,8 @@ Two causes, each with a test that fails without its fix:
   faster than its own damper allowed, with no row until it entered the near-vertex band, its
   row then beyond what the joints could correct in a cycle (user-arm seed 74, PR2's upper arm
   rolling as the redundancy moved the elbow aside: 3 fallbacks, 64 off-axis cycles): the
-  body's leading vertex now has a row once its own damper's slack is within the band.
+  body's leading vertex now has a row once its own damper's slack is within the band and below
+  the witness's.
 """
 
 from __future__ import annotations
@@ -300,7 +301,8 @@ def test_a_curved_link_near_an_obstacle_keeps_the_tool_on_its_axis(seed):
 # row; it entered the 5 mm near-vertex band with its row at -12.8 mm, 64.8 mm from the box, a
 # deceleration no joint could give in one cycle: braking, braking, relaxed (before: 64 off-axis
 # cycles, 3 fallbacks, both back ends). The body's leading vertex (the one whose own damper has
-# the least slack, outside the band) now has a row once that slack is within the band; 74 keeps
+# the least slack, outside the band) now has a row once that slack is within the band and below
+# the witness's; 74 keeps
 # one relaxed cycle elsewhere (the axis cap at 3.89 s, 0 off-axis cycles).
 USER_ARM_FILES = ("tiago_arm", "tiago_pro_left", "pr2_left", "g1_left", "centauro_left", "alex_left")
 LEADING_VERTEX_SEEDS = {74: "pr2_left"}

@@ -537,10 +537,72 @@ def test_convex_support_points_bound_the_vertices_distance(panda, obstacles):
             d = coal.distance(point, coal.Transform3s(np.eye(3), sc._points[r]), obstacle.geometry,
                               obstacle.transform, req, res)
             assert heights[r] <= d + 1e-9
-            # a near vertex (within the band of the plane) or, at rest, the leading vertex,
-            # whose own row's slack h - clearance - margin is within the band
-            assert (heights[r] <= rows.distance[r] + sc.support_band + 1e-12
-                    or heights[r] - sc.clearance - sc.margin <= sc.support_band + 1e-12)
+            assert heights[r] <= rows.distance[r] + sc.support_band + 1e-12
+
+
+def test_a_turning_body_s_leading_vertex_has_its_row(panda, obstacles):
+    """Against finite differences of the body's vertices: a pair about to bind has a row at the
+    vertex outside the support band whose own damper has the least slack ``h - clearance -
+    margin - T_s n . v`` exactly when that slack is within the band and below the witness's
+    (user-arm campaign seed 74: a rolling upper arm's far vertex had no row until its row was
+    already 12.8 mm violated); every other non-witness row is a near vertex."""
+    import pinocchio as pin
+
+    sc = SafetyConstraints(panda, obstacles, CLEAR, TS, DT, activation_distance=np.inf, geometry="convex")
+    pm, data = panda.pin_model, panda.new_data()
+    rng = np.random.default_rng(7)
+    h = 1e-6
+    clear = sc.clearance + sc.margin
+    bodies = panda.convex_bodies
+
+    def vertices(q, i):
+        pin.forwardKinematics(pm, data, panda.configuration(q))
+        body = bodies[i]
+        placement = data.oMi[body.joint] * pin.SE3(body.placement)
+        return np.asarray(body.vertices) @ placement.rotation.T + placement.translation
+
+    def witness_point(q, i, point, q_at):
+        pin.forwardKinematics(pm, data, panda.configuration(q_at))
+        local = data.oMi[bodies[i].joint].actInv(point)
+        pin.forwardKinematics(pm, data, panda.configuration(q))
+        return data.oMi[bodies[i].joint].act(local)
+
+    leading = expected_total = 0
+    for q in near_configurations(panda, obstacles, 40, seed=8, max_distance=0.12):
+        qd = rng.normal(0.0, 1.5, panda.n)
+        rows = sc.update(q, qd)
+        points = sc._points[:rows.count].copy()
+        normals = sc._normals[:rows.count].copy()
+        heights = sc._heights[:rows.count].copy()
+        witnesses = _witness_rows(rows)
+        for w in witnesses:
+            i, j, d = int(rows.link[w]), int(rows.obstacle[w]), float(rows.distance[w])
+            mine = [r for r in range(rows.count) if r not in witnesses and rows.link[r] == i and rows.obstacle[r] == j]
+            if bodies[i].vertices is None or not d < sc._support_below:
+                assert not mine
+                continue
+            n = normals[w]
+            plane = float(n @ points[w]) + d  # n . p_obstacle
+            world = vertices(q, i)
+            rate = (vertices(q + h * qd, i) - vertices(q - h * qd, i)) @ n / (2 * h)
+            height = plane - world @ n
+            slack = height - clear - TS * rate
+            wp = points[w]
+            wrate = float(n @ (witness_point(q + h * qd, i, wp, q) - witness_point(q - h * qd, i, wp, q))) / (2 * h)
+            witness_slack = d - clear - TS * wrate
+            outside = height > d + sc.support_band
+            best = int(np.argmin(np.where(outside, slack, np.inf))) if outside.any() else -1
+            expected = best >= 0 and slack[best] <= sc.support_band and slack[best] < witness_slack
+            far = [r for r in mine if heights[r] > d + sc.support_band + 1e-12]
+            if best >= 0 and min(abs(slack[best] - sc.support_band), abs(slack[best] - witness_slack)) < 1e-6:
+                continue  # within the finite differences' error of a switch
+            assert len(far) == int(expected)
+            if expected:
+                np.testing.assert_allclose(points[far[0]], world[best], atol=1e-9)
+                assert heights[far[0]] == pytest.approx(height[best], abs=1e-9)
+                leading += 1
+            expected_total += 1
+    assert leading >= 3 and expected_total > leading
 
 
 def test_vertex_rows_need_capsules(panda, obstacles):

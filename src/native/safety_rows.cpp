@@ -193,8 +193,8 @@ int SafetyConstraints::damper_rows(int P, const double* qd) {
 
 int SafetyConstraints::leading_vertex(int pair, int r, int row, const double* qd) {
   // SafetyConstraints._leading_vertex: the row at the body's vertex outside the support band
-  // whose own damper has the least slack h - clear - T_s n . v_p, if that is below the band;
-  // the vertex farthest along g = n + T_s n x omega
+  // whose own damper has the least slack h - clear - T_s n . v_p, if that is within the band and
+  // below the witness's; the vertex farthest along g = n + T_s n x omega
   const Mat6X& J = data_.J;
   const int body = row_body_[r];
   Eigen::Matrix<double, 6, 1> twist = Eigen::Matrix<double, 6, 1>::Zero();  // (v_o, omega) of the body
@@ -205,11 +205,14 @@ int SafetyConstraints::leading_vertex(int pair, int r, int row, const double* qd
   for (int c = 0; c < 3; ++c) g[c] = g[c] * braking_time_ + nr[c];
   double* point = points_.row(row).data();
   if (query.leading_point(pair, g.data(), support_band_, point, heights_.data() + row) < 0) return 0;
-  // n . v_p = n . v_o + p . (n x omega)
-  const double rate = nr[0] * twist[0] + nr[1] * twist[1] + nr[2] * twist[2] +
-                      point[0] * (nr[1] * w[2] - nr[2] * w[1]) + point[1] * (nr[2] * w[0] - nr[0] * w[2]) +
-                      point[2] * (nr[0] * w[1] - nr[1] * w[0]);
-  return heights_[row] - clear_ - braking_time_ * rate <= support_band_ ? 1 : 0;
+  // slacks h - clear - T_s n . v_p, n . v_p = n . v_o + p . (n x omega), of the vertex and the witness
+  const double nwx = nr[1] * w[2] - nr[2] * w[1], nwy = nr[2] * w[0] - nr[0] * w[2], nwz = nr[0] * w[1] - nr[1] * w[0];
+  const double along = nr[0] * twist[0] + nr[1] * twist[1] + nr[2] * twist[2];
+  const double slack =
+      heights_[row] - clear_ - braking_time_ * (along + point[0] * nwx + point[1] * nwy + point[2] * nwz);
+  const double witness = heights_[r] - clear_ -
+                         braking_time_ * (along + points_(r, 0) * nwx + points_(r, 1) * nwy + points_(r, 2) * nwz);
+  return slack <= support_band_ && slack < witness ? 1 : 0;
 }
 
 void SafetyConstraints::point_rows(int P, const double* qd) {

@@ -473,8 +473,9 @@ class SafetyConstraints:
     def _leading_vertex(self, pair: int, r: int, row: int, qd: np.ndarray, data) -> int:
         """The row of pair ``pair`` (witness row ``r``) at its body's *leading vertex*, written
         at ``row``: of the vertices outside the support band, the one whose own damper row has
-        the least slack at the current velocity, if that slack is below the band; returns 1
-        (a row) or 0.
+        the least slack at the current velocity, if that slack is within the band and below
+        the witness's own (else the witness's row is the tighter: a body that only translates,
+        or is at rest, never has one); returns 1 (a row) or 0.
 
         A vertex's slack ``h - clear - T_s n . v_p`` (``clear`` = clearance + margin, ``v_p =
         v_o + omega x p``) is affine in its position: ``n . p_obstacle - clear - T_s n . v_o
@@ -485,9 +486,9 @@ class SafetyConstraints:
         the user arms), brought a vertex 2 cm off the plane at 0.24 m/s, its own damper
         violated by up to 2 cm while it had no row; it entered the 5 mm band with its row
         at -12.8 mm, a deceleration no joint could give in one cycle, and (26) fell back for
-        3 cycles (64 off-axis cycles). Switched on while its slack is still within the band
-        (the slack changes by well under 1 mm per cycle), the row is an ordinary damper
-        row."""
+        3 cycles (64 off-axis cycles). Switched on as its slack falls below the witness's,
+        which the rows keep >= 0 (the slacks change by well under 1 mm per cycle), the row
+        starts satisfied and is an ordinary damper row."""
         i = int(self._row_body[r])
         qm, twist = self._lead_qd, self._lead_twist
         np.multiply(self._support[i], qd, out=qm)
@@ -501,15 +502,18 @@ class SafetyConstraints:
         height = self._heights[row:row + 1]
         if self.query.leading_point(pair, g, self.support_band, point, height) < 0:
             return 0
-        p = point[0]
         nx, ny, nz = n.tolist()
         vx, vy, vz = twist[:3].tolist()
         wx, wy, wz = twist[3:].tolist()
-        px, py, pz = p.tolist()
-        # n . v_p = n . v_o + p . (n x omega)
-        rate = (nx * vx + ny * vy + nz * vz + px * (ny * wz - nz * wy) + py * (nz * wx - nx * wz)
-                + pz * (nx * wy - ny * wx))
-        return 1 if float(height[0]) - self._clear - self.braking_time * rate <= self.support_band else 0
+        nwx, nwy, nwz = ny * wz - nz * wy, nz * wx - nx * wz, nx * wy - ny * wx  # n x omega
+        along = nx * vx + ny * vy + nz * vz
+        px, py, pz = point[0].tolist()
+        ox, oy, oz = self._points[r].tolist()  # the witness (height d)
+        # slacks h - clear - T_s n . v_p, n . v_p = n . v_o + p . (n x omega)
+        ts = self.braking_time
+        slack = float(height[0]) - self._clear - ts * (along + px * nwx + py * nwy + pz * nwz)
+        witness = float(self._heights[r]) - self._clear - ts * (along + ox * nwx + oy * nwy + oz * nwz)
+        return 1 if slack <= self.support_band and slack < witness else 0
 
     def _point_rows(self, P: int, qd: np.ndarray, data) -> None:
         """Damper rows at the first P points (``_points``, base frame, fixed to the bodies
