@@ -1,7 +1,8 @@
 # The compiled real-time core: leadthrough._native (issue 15), built by scikit-build-core.
-# Header-only use of Pinocchio and Eigen from their PyPI wheels (cmeel.prefix in the build
-# environment): every template the core uses is instantiated in its own translation units, so
-# nothing links libpinocchio and the allocation counter sees every allocation of step().
+# Pinocchio and Eigen from their PyPI wheels (cmeel.prefix in the build environment). The
+# algorithms (crba, rnea, Jacobians, ...) are called with the argument types that
+# libpinocchio_default instantiates, and the core links that library, as Python's pinocchio does:
+# compiling them in every translation unit took ~80 % of the build (docs/decisions.md).
 cmake_minimum_required(VERSION 3.18...3.31)
 project(leadthrough_native LANGUAGES C CXX)
 
@@ -30,6 +31,9 @@ find_path(PINOCCHIO_INCLUDE_DIR pinocchio/algorithm/crba.hpp PATHS ${CMEEL_INCLU
 find_path(EIGEN3_INCLUDE_DIR Eigen/Core PATHS ${CMEEL_INCLUDE_DIRS} PATH_SUFFIXES eigen3 NO_DEFAULT_PATH REQUIRED)
 find_path(BOOST_INCLUDE_DIR boost/variant.hpp PATHS ${CMEEL_INCLUDE_DIRS} NO_DEFAULT_PATH REQUIRED)
 message(STATUS "pinocchio headers: ${PINOCCHIO_INCLUDE_DIR}; Eigen: ${EIGEN3_INCLUDE_DIR}")
+string(REPLACE "cmeel.prefix/include" "cmeel.prefix/lib" CMEEL_LIB_DIRS "${CMEEL_INCLUDE_DIRS}")
+find_library(PINOCCHIO_DEFAULT_LIBRARY pinocchio_default PATHS ${CMEEL_LIB_DIRS} NO_DEFAULT_PATH REQUIRED)
+message(STATUS "pinocchio's instantiated algorithms: ${PINOCCHIO_DEFAULT_LIBRARY}")
 
 # coal is linked (the obstacle rows' distances): libcoal and its CMake config from the coal wheel
 # of the build environment (cmeel.prefix/lib); at run time the module finds the runtime
@@ -67,12 +71,13 @@ execute_process(COMMAND "${Python_EXECUTABLE}" -c "import mujoco, pathlib; print
                 OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE MUJOCO_INCLUDE_DIR)
 find_path(MUJOCO_HEADERS mujoco/mjdata.h PATHS ${MUJOCO_INCLUDE_DIR} NO_DEFAULT_PATH REQUIRED)
 target_include_directories(_native SYSTEM PRIVATE ${MUJOCO_HEADERS} ${DAQP_INCLUDE_DIR} ${PINOCCHIO_INCLUDE_DIR} ${EIGEN3_INCLUDE_DIR} ${BOOST_INCLUDE_DIR})
-# what pinocchio's CMake target would define (pinocchioTargets.cmake), minus template instantiation
-target_compile_definitions(_native PRIVATE
+# what pinocchio's CMake target pinocchio::pinocchio_default defines (pinocchioTargets.cmake):
+# PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION declares the library's instantiations extern
+target_compile_definitions(_native PRIVATE PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION
   BOOST_MPL_LIMIT_LIST_SIZE=30 BOOST_MPL_LIMIT_VECTOR_SIZE=30 BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS
   BOOST_FUSION_INVOKE_MAX_ARITY=12)
 target_compile_options(_native PRIVATE -Wall)
-target_link_libraries(_native PRIVATE coal::coal)
+target_link_libraries(_native PRIVATE coal::coal ${PINOCCHIO_DEFAULT_LIBRARY})
 set_target_properties(_native PROPERTIES INSTALL_RPATH "$ORIGIN/../cmeel.prefix/lib")
 # the allocation counter: every heap allocation the module's own code makes goes through it
 target_link_options(_native PRIVATE

@@ -13,6 +13,8 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -289,3 +291,54 @@ def test_campaign_runs_fused_equal_glued(seed):
     fused = _run(_controller(model, scenario, "native"), model, scenario, stream)
     glued = _run(_controller(model, scenario, "native", tracer=BlockTracer(model.n)), model, scenario, stream)
     _assert_same(glued, fused, tol=1e-12)
+
+
+STEPS_TRACE = """
+import sys
+from pathlib import Path
+import numpy as np
+sys.path.insert(0, {tests!r})
+import leadthrough._native as native
+from leadthrough.io.trace_file import load_trace
+from leadthrough.io.robot_files import load_robot
+from leadthrough.scenario.runner import initial_pose
+from test_native_controller import GOLDEN, _controller, scenario_of
+golden, _ = load_trace(GOLDEN / "{case}.npz")
+scenario = scenario_of({case!r})
+model = load_robot("panda")
+ctrl = _controller(model, scenario, "native")
+t = np.ascontiguousarray(golden["measurement.t"], dtype=float)
+ctrl.reset(initial_pose(scenario, model), t=float(t[0]))
+q, qd, tau = (np.ascontiguousarray(golden["measurement." + k], dtype=float) for k in ("q", "qd", "tau"))
+native._trace_steps(ctrl._fused, t, q, qd, tau, {extra})
+print(ctrl.command.state.name, float(np.abs(ctrl.command.q_ref - q[0]).max()))
+"""
+MALLOC_DEBUG = "/lib/x86_64-linux-gnu/libc_malloc_debug.so.0"
+
+
+def traced_steps(tmp_path, case: str, extra: int) -> tuple[str, float, list[str]]:
+    """(the state after the fused cycles of golden ``case``, how far q_ref moved [rad], every
+    malloc line glibc's mtrace logged during them) in a subprocess with libc_malloc_debug."""
+    trace = tmp_path / f"steps-{case}-{extra}.trace"
+    script = STEPS_TRACE.format(tests=str(Path(__file__).parent), case=case, extra=extra)
+    env = {**os.environ, "LD_PRELOAD": MALLOC_DEBUG, "MALLOC_TRACE": str(trace),
+           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    state, moved = out.stdout.split()[-2:]
+    lines = trace.read_text().splitlines()
+    assert lines and lines[0].startswith("= Start")  # mtrace was active
+    return state, float(moved), [line for line in lines if " + 0x" in line]
+
+
+@pytest.mark.skipif(not os.path.exists(MALLOC_DEBUG), reason="glibc's malloc debug library (mtrace) is not installed")
+def test_fused_cycles_allocate_nothing_in_any_library(tmp_path):
+    """The allocation counter sees the module's own code only; Pinocchio's algorithms (crba,
+    rnea, Coriolis, Jacobians) run in libpinocchio_default. glibc's mtrace logs every malloc
+    of every library during Exp. 1's fused cycles (no obstacles: no coal query): none. The
+    positive control: 3 allocations after the cycles are logged."""
+    state, moved, allocated = traced_steps(tmp_path, "exp1", 0)
+    assert moved > 0.05  # the pushes moved the arm: the QPs, observer and rows all ran
+    assert allocated == []
+    _, _, control = traced_steps(tmp_path, "exp1", 3)
+    assert len(control) == 3

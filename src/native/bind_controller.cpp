@@ -6,6 +6,8 @@
 // step takes only what needs no conversion (a float time, float64 vectors of n entries, C order)
 // and raises TypeError for anything else: the Python side then does the supervisor's type
 // check (NativeSupervisor: malformed -> step_malformed, or a conversion of well-formed arrays).
+#include <mcheck.h>
+
 #include <optional>
 #include <stdexcept>
 #include <string>
@@ -73,6 +75,25 @@ void bind_controller(nb::module_& m) {
         "t"_a.noconvert(), "enabled"_a, "orientation"_a, "q"_a.noconvert(), "qd"_a.noconvert(),
         "tau"_a.noconvert(),
         "One control cycle for a well-formed sample: t [s], q [rad], qd [rad/s], tau [N m] (float64, n).");
+  m.def("_trace_steps",
+        [](Controller& ctrl, In1 t, In2 q, In2 qd, In2 tau, int extra) {
+          // test hook: glibc's mtrace (active when libc_malloc_debug is preloaded and MALLOC_TRACE
+          // set) logs every malloc of every library (libpinocchio_default, libcoal, libstdc++,
+          // ...) during the cycles (enabled, translation), then `extra` ones (the positive control)
+          const std::size_t n = ctrl.n, cycles = t.shape(0);
+          if (q.shape(0) != cycles || qd.shape(0) != cycles || tau.shape(0) != cycles || q.shape(1) != n ||
+              qd.shape(1) != n || tau.shape(1) != n)
+            throw std::invalid_argument("t (cycles,), q, qd, tau (cycles, n)");
+          mtrace();
+          for (std::size_t k = 0; k < cycles; ++k)
+            ctrl.step(t(k), true, false, q.data() + k * n, qd.data() + k * n, tau.data() + k * n);
+          for (int i = 0; i < extra; ++i) {
+            double* volatile p = new double[8];
+            delete[] p;
+          }
+          muntrace();
+        },
+        "controller"_a, "t"_a, "q"_a, "qd"_a, "tau"_a, "extra"_a);
   c.def("step_malformed",
         [](Controller& ctrl, double t_check, double t) {
           CountingScope scope;

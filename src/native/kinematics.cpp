@@ -34,13 +34,13 @@ void ReferenceKinematics::update(const double* q_, const double* qd_) {
   q = Eigen::Map<const Vec>(q_, n);
   qd = Eigen::Map<const Vec>(qd_, n);
   robot_.configuration(q, cfg_);
-  pin::computeJointJacobiansTimeVariation(model, data_, cfg_, qd);
-  pin::updateFramePlacement(model, data_, tcp_);
+  pin::computeJointJacobiansTimeVariation(model, data_, PinArg(cfg_), PinArg(qd));
+  pin::updateFramePlacement(model, data_, pin::FrameIndex(tcp_));
   const pin::SE3& placement = data_.oMf[tcp_];
   position = placement.translation();
   rotation = placement.rotation();
-  pin::getFrameJacobian(model, data_, tcp_, pin::LOCAL_WORLD_ALIGNED, J_);
-  pin::getFrameJacobianTimeVariation(model, data_, tcp_, pin::LOCAL_WORLD_ALIGNED, dJ_);
+  pin::getFrameJacobian(model, data_, pin::FrameIndex(tcp_), pin::LOCAL_WORLD_ALIGNED, J_);
+  pin::getFrameJacobianTimeVariation(model, data_, pin::FrameIndex(tcp_), pin::LOCAL_WORLD_ALIGNED, dJ_);
   J = J_;
   Jdot = dJ_;
   twist.noalias() = J_ * qd;

@@ -109,7 +109,7 @@ MomentumObserver::MomentumObserver(const Robot& robot, double dt_, const Vec& ga
 void MomentumObserver::reset(const double* q, const double* qd) {
   Eigen::Map<const Vec> qv(q, n), qdv(qd, n);
   robot_.configuration(qv, cfg_);
-  pin::crba(robot_.model, data_, cfg_, pin::Convention::LOCAL);
+  pin::crba(robot_.model, data_, PinArg(cfg_), pin::Convention::LOCAL);
   data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>();
   p0.noalias() = data_.M * qdv;
   v.setZero();
@@ -154,14 +154,14 @@ bool MomentumObserver::update(const double* q, const double* qd, const double* t
   const pin::Model& model = robot_.model;
   robot_.configuration(qv, cfg_);
   // p_k = B(q_k) qd_k (crba fills the upper triangle)
-  pin::crba(model, data_, cfg_, pin::Convention::LOCAL);
+  pin::crba(model, data_, PinArg(cfg_), pin::Convention::LOCAL);
   data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>();
   p.noalias() = data_.M * qdv;
   // beta_k = tau + C^T qd - G - F,  F = Fv qd + Fs clip(qd / eps, -1, 1)
-  pin::computeCoriolisMatrix(model, data_, cfg_, qdv);
+  pin::computeCoriolisMatrix(model, data_, PinArg(cfg_), PinArg(qdv));
   beta.noalias() = data_.C.transpose() * qdv;
   beta += tauv;
-  pin::computeGeneralizedGravity(model, data_, cfg_);
+  pin::computeGeneralizedGravity(model, data_, PinArg(cfg_));
   beta -= data_.g;
   for (int i = 0; i < n; ++i) {
     const double s = std::min(std::max(qdv[i] * inv_eps[i], -1.0), 1.0);
@@ -183,7 +183,7 @@ bool MomentumObserver::update(const double* q, const double* qd, const double* t
   residual = residual_raw - bias;
   // mu_k = (J^T)^+ r_k, damped near singularities
   J_.setZero();
-  pin::computeFrameJacobian(model, data_, cfg_, tcp_, pin::LOCAL_WORLD_ALIGNED, J_);
+  pin::computeFrameJacobian(model, data_, cfg_, pin::FrameIndex(tcp_), pin::LOCAL_WORLD_ALIGNED, J_);
   const bool damped = pinv_.apply(J_, residual, wrench);
   damping = pinv_.damping;
   s_min = pinv_.s_min;

@@ -15,6 +15,9 @@ namespace leadthrough {
 using Vec = Eigen::VectorXd;
 using Mat = Eigen::MatrixXd;
 using Mat6X = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+// The algorithms' vector arguments are passed as this type: it is the one libpinocchio_default
+// instantiates them for (CMakeLists.txt), so no translation unit compiles them again
+using PinArg = Eigen::Ref<const Eigen::VectorXd>;
 
 struct Robot {
   pinocchio::Model model;

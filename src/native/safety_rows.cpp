@@ -87,9 +87,9 @@ int SafetyConstraints::update(const double* q, const double* qd) {
   robot_.configuration(q, config_);
   const Eigen::Map<const Eigen::VectorXd> v(qd, n);
   if (damper_)  // the rows need J̇ too (data.dJ)
-    pinocchio::computeJointJacobiansTimeVariation(model, data_, config_, v);
+    pinocchio::computeJointJacobiansTimeVariation(model, data_, PinArg(config_), PinArg(v));
   else
-    pinocchio::computeJointJacobians(model, data_, config_);
+    pinocchio::computeJointJacobians(model, data_, PinArg(config_));
   query.compute_from_kinematics(data_);
   min_distance = kInf;
   if (query.count == 0) return 0;
@@ -244,7 +244,7 @@ void SafetyConstraints::fill_segments() {
     for (int e = 0; e < 2; ++e) {
       const int frame = e == 0 ? frame_a_[i] : frame_b_[i];
       frame_jacobian_.setZero();
-      pinocchio::getFrameJacobian(model, data_, frame, pinocchio::LOCAL_WORLD_ALIGNED, frame_jacobian_);
+      pinocchio::getFrameJacobian(model, data_, pinocchio::FrameIndex(frame), pinocchio::LOCAL_WORLD_ALIGNED, frame_jacobian_);
       seg_jacobian_[2 * i + e] = frame_jacobian_.topRows<3>();
       segment_.row(2 * i + e) = data_.oMf[frame].translation().transpose();
     }

@@ -34,7 +34,7 @@ bool TorqueRows::update(const double* q, const double* qd, const double* u_lower
   robot_.configuration(q, cfg_);
   for (int i = 0; i < n; ++i) qd_[i] = qd[i];
   // c = C qd + G + F - r;  rnea at qdd = 0 gives C qd + G
-  pin::rnea(robot_.model, data_, cfg_, qd_, zero_);
+  pin::rnea(robot_.model, data_, PinArg(cfg_), PinArg(qd_), PinArg(zero_));
   for (int i = 0; i < n; ++i) {
     double s = qd[i] * inv_eps_[i];
     s = np_min(s, 1.0);
@@ -44,7 +44,7 @@ bool TorqueRows::update(const double* q, const double* qd, const double* u_lower
     c_[i] += f_[i];
     c_[i] -= residual[i];
   }
-  pin::crba(robot_.model, data_, cfg_, pin::Convention::LOCAL);
+  pin::crba(robot_.model, data_, PinArg(cfg_), pin::Convention::LOCAL);
   data_.M.triangularView<Eigen::StrictlyLower>() = data_.M.transpose().triangularView<Eigen::StrictlyLower>();
   bool finite = true;
   double sum = 0.0;
