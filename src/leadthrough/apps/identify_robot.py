@@ -5,8 +5,19 @@ runs through the control loop with :class:`ExcitationPlayer` standing where the 
 controller stands: an identification trajectory, a rest, then a validation trajectory (other
 seed and frequencies), both centred on the pose the robot stands in (read before anything
 moves). Every sample is checked by the same :class:`~leadthrough.controller.Supervisor` as
-when guiding; should it brake or stop (or the robot fail), the player brakes every joint to
-rest and the identification is abandoned (exit 1).
+when guiding; should it stop (or the robot fail), the player brakes every joint to rest and
+the identification is abandoned (exit 1).
+
+A host that is not real-time misses samples now and then (measured in docs/identification.md:
+a virtual machine's vCPU is descheduled for 100 ms at a time while the robot streams on). A gap
+of up to ``MAX_GAP`` samples is ridden through (the fit's resampling bridges it); a longer one
+brakes every joint to rest within its acceleration limit, moves back to the interrupted
+trajectory's start (rest to rest, within the excitation's own speed and acceleration
+fractions) and re-runs that trajectory from the beginning with a fresh log, at most
+``MAX_RERUNS`` times per trajectory. Each log handed to the fit is thus continuous (gaps of at
+most ``MAX_GAP`` samples). Should every run of a trajectory be cut short, the longest one is
+kept if it covered ``KEEP_FRACTION`` of the trajectory; otherwise the identification is
+abandoned. The re-runs are reported (``excitation_reruns`` in validation.json).
 
 Writes ``identification.csv`` and ``validation.csv`` (t, q, qd, tau as measured),
 ``friction.toml``, ``inertia.toml``, ``validation.json`` and ``validation.md`` (paper Table 2
@@ -27,6 +38,7 @@ from ..controller.command import Command, Measurement, overall_status
 from ..controller.supervisor import Outcome, Supervisor
 from ..errors import LeadThroughError
 from ..estimation.datalog import JointLog, LogRecorder
+from ..events import Event, EventKind
 from ..estimation.excitation import ExcitationConfig, FourierExcitation
 from ..estimation.identification import IdentificationConfig
 from ..io.files import write_text_atomic
@@ -45,6 +57,13 @@ from .identify import build_report, identify_from_logs, markdown_report, write_o
 REST_BETWEEN = 1.0  # [s] at rest between the identification and the validation trajectory
 MAX_GAP = 20  # [samples] missed in a row that the excitation rides through (the fit's resampling bridges them)
 START_TOLERANCE = 0.01  # [rad] the robot may not have moved between reading its pose and starting
+MAX_RERUNS = 3  # [-] re-runs of one trajectory after gaps longer than MAX_GAP
+KEEP_FRACTION = 0.8  # [-] of its duration that a trajectory's longest run must cover when every run was cut short
+SETTLE = 0.2  # [s] at rest at the trajectory's start before a re-run
+# the rest-to-rest return to a trajectory's start, q0 + (q1 - q0) s(x), s = 10x^3 - 15x^4 + 6x^5
+# (zero velocity and acceleration at both ends): peak s' = 15/8, peak s'' = 10/sqrt(3)
+_S1_PEAK = 15.0 / 8.0
+_S2_PEAK = 10.0 / math.sqrt(3.0)
 
 
 class NotConfirmed(LeadThroughError):
@@ -75,10 +94,18 @@ class ExcitationPlayer:
     """Plays trajectories one after another (``REST_BETWEEN`` apart) in the control loop.
 
     ``reset(q)`` must find the robot at the trajectories' centre; ``step(m)`` returns the
-    reference at the end of the step (eqs. 28, 29) and records which trajectory each sample
-    belongs to (``part``: 0, 1, ... or -1 at rest). ``done`` once the last one ended; on a
-    supervisor brake or stop the player brakes to rest and records ``stop_cause``.
+    reference at the end of the step (eqs. 28, 29), records which trajectory each sample
+    belongs to (``part``: 0, 1, ... or -1 at rest or while re-positioning) and keeps each
+    trajectory's samples in ``recorders`` (preallocated). ``done`` once the last one ended.
+
+    A gap longer than ``MAX_GAP`` samples brakes to rest and re-runs the interrupted
+    trajectory from its start (see the module docstring): ``reruns`` lists each one
+    ({"t", "trajectory", "missed", "covered"}), ``kept`` the trajectories whose longest
+    cut-short run was kept. On a supervisor stop, a robot that moved before the start, or
+    re-runs exhausted, the player brakes to rest and records ``stop_cause``.
     """
+
+    PLAY, BRAKE, RETURN = 0, 1, 2
 
     def __init__(self, model: RobotModel, trajectories: list[FourierExcitation], dt: float, supervisor=None):
         self.model = model
@@ -94,9 +121,22 @@ class ExcitationPlayer:
             t += traj.duration + REST_BETWEEN
         self.total = t - REST_BETWEEN
         self._u_lo, self._u_hi = -np.asarray(model.qdd_max), np.asarray(model.qdd_max)
+        capacity = [int(math.ceil((traj.duration + 1.0) / dt)) + 8 for traj in trajectories]
+        self.recorders = [LogRecorder(n, c) for c in capacity]   # the current run of each trajectory
+        self._longest = [LogRecorder(n, c) for c in capacity]    # its longest run cut short
+        self._from = np.zeros(n)      # [rad] the return's start (braked to rest)
+        self._delta = np.zeros(n)     # [rad] the return's travel
         self.part = -1
         self.done = False
         self.stop_cause: str | None = None
+        self.reruns: list[dict] = []
+        self.kept: list[int] = []
+        self._events = []
+        self._phase = self.PLAY
+        self._target = 0              # the trajectory that the return leads to
+        self._return_t0 = 0.0
+        self._return_T = 0.0
+        self._runs = [0] * len(trajectories)
         self._t0 = 0.0
         self._last_t: float | None = None
 
@@ -112,6 +152,13 @@ class ExcitationPlayer:
         self.done = False
         self.stop_cause = None
         self.part = -1
+        self._phase = self.PLAY
+        self.reruns.clear()
+        self.kept.clear()
+        self._events.clear()
+        self._runs = [0] * len(self.trajectories)
+        for rec in self.recorders + self._longest:
+            rec.count = 0
         center = self.trajectories[0].center
         moved = float(np.abs(np.asarray(q) - center).max())
         if moved > START_TOLERANCE:
@@ -123,7 +170,11 @@ class ExcitationPlayer:
         self.supervisor.check_cycle(t, seconds)
 
     def pop_events(self):
-        return self.supervisor.pop_events()
+        events = self.supervisor.pop_events()
+        if self._events:
+            events += self._events
+            self._events = []
+        return events
 
     def step(self, m: Measurement) -> Command:
         sup, cmd = self.supervisor, self.command
@@ -131,21 +182,138 @@ class ExcitationPlayer:
         outcome = sup.check_measurement(m)
         if sup.sample_ok:
             self._last_t = m.t
-        if outcome == Outcome.BRAKE and not sup.stopped and last is not None and m.t - last <= MAX_GAP * self.dt:
-            outcome = Outcome.CONTINUE  # a few samples missed: the log has a short gap, the motion goes on
-        if outcome >= Outcome.BRAKE and self.stop_cause is None:
-            self.stop_cause = sup.stop_cause or "missed_samples"
+        if outcome == Outcome.BRAKE and not sup.stopped and self.stop_cause is None:
+            # only missed samples brake without stopping (controller/supervisor.py)
+            if last is not None and m.t - last <= MAX_GAP * self.dt:
+                outcome = Outcome.CONTINUE  # a few samples missed: the log has a short gap, the motion goes on
+            elif self._long_gap(m.t, last):
+                outcome = Outcome.CONTINUE  # at rest between trajectories: nothing moved, nothing recorded
+        if outcome >= Outcome.BRAKE and sup.stopped and self.stop_cause is None:
+            self.stop_cause = sup.stop_cause or "protective_stop"
         if self.stop_cause is not None:
             self.part = -1
             self._brake()
+        elif self._phase == self.PLAY:
+            self._play(m)
+        elif self._phase == self.BRAKE:
+            self.part = -1
+            if self._brake_only():
+                self._begin_return(m.t)
         else:
-            self._reference(m.t - self._t0)
+            self._return(m)
         cmd.safety = outcome
         cmd.protective_stop = sup.stopped
-        cmd.motion_status = MotionStatus.BRAKING if self.stop_cause else MotionStatus.OPTIMAL
+        moving_on = self.stop_cause is None and self._phase == self.PLAY
+        cmd.motion_status = MotionStatus.OPTIMAL if moving_on else MotionStatus.BRAKING
         cmd.status = overall_status(cmd.motion_status, outcome, sup.stopped)
         cmd.at_rest = not cmd.qd_ref.any()
         return cmd
+
+    # -- a gap longer than MAX_GAP ------------------------------------------------------------
+    def _long_gap(self, t: float, last: float | None) -> bool:
+        """Decides what the gap ending at t [s] interrupted; returns True when it is harmless
+        (at rest between trajectories, before the next one's start)."""
+        local_before = (last if last is not None else t) - self._t0
+        local_now = t - self._t0
+        if self._phase == self.PLAY:
+            j = self._unfinished(local_before)
+            if j >= len(self.trajectories):
+                return True  # all recorded: the robot rests at the centre until the end
+            if local_before < self.starts[j] - 1e-9 and local_now < self.starts[j] - 1e-9:
+                return True  # resting before trajectory j, which has not started yet
+        elif self._target >= len(self.trajectories):
+            return False  # braking after the last trajectory was kept: braking goes on
+        else:
+            j = self._target  # braking or returning: the return starts over
+        missed = int(round((t - last) / self.dt)) - 1 if last is not None else -1
+        rec = self.recorders[j]
+        covered = self._covered(rec, j)
+        if self._phase == self.PLAY:
+            longest = self._longest[j]
+            if rec.count > longest.count:  # keep the longest run cut short (swap the buffers)
+                self.recorders[j], self._longest[j] = longest, rec
+            self.recorders[j].count = 0
+        self._runs[j] += 1
+        info = {"t": float(t), "trajectory": j, "missed": missed, "covered": covered}
+        if self._runs[j] <= MAX_RERUNS:
+            self.reruns.append(info)
+            self._events.append(Event.of(t, EventKind.MISSED_SAMPLES, missed=missed, outcome="brake_and_rerun",
+                                         trajectory=j, rerun=self._runs[j], covered=covered))
+            self._target = j
+        else:
+            best = self._covered(self._longest[j], j)
+            if best < KEEP_FRACTION:
+                self.stop_cause = (f"missed_samples: {missed} samples missed in trajectory {j} on its "
+                                   f"{self._runs[j]}th run (MAX_RERUNS = {MAX_RERUNS}); its longest run covered "
+                                   f"{best:.0%}, KEEP_FRACTION = {KEEP_FRACTION:.0%}")
+                return False
+            self.recorders[j], self._longest[j] = self._longest[j], self.recorders[j]
+            self.kept.append(j)
+            self._events.append(Event.of(t, EventKind.MISSED_SAMPLES, missed=missed, outcome="brake_and_keep",
+                                         trajectory=j, covered=best))
+            self._target = j + 1
+        self._phase = self.BRAKE
+        return False
+
+    def _unfinished(self, local: float) -> int:
+        """The first trajectory not finished at schedule time ``local`` [s]."""
+        for i, start in enumerate(self.starts):
+            if local <= start + self.trajectories[i].duration:
+                return i
+        return len(self.trajectories)
+
+    def _covered(self, rec: LogRecorder, j: int) -> float:
+        if rec.count < 2:
+            return 0.0
+        return float((rec.t[rec.count - 1] - rec.t[0]) / self.trajectories[j].duration)
+
+    def _begin_return(self, t: float) -> None:
+        """At rest after braking: plan the rest-to-rest move to the target trajectory's start."""
+        if self._target >= len(self.trajectories):
+            self.done = True  # the last trajectory was kept: nothing left to play
+            return
+        traj = self.trajectories[self._target]
+        cmd = self.command
+        self._from[:] = cmd.q_ref
+        np.subtract(traj.center, cmd.q_ref, out=self._delta)  # every trajectory starts at rest at its centre
+        cfg = traj.config
+        v = cfg.speed_fraction * np.asarray(self.model.qd_max)
+        a = cfg.acceleration_fraction * np.asarray(self.model.qdd_max)
+        dist = np.abs(self._delta)
+        T = float(max(np.max(_S1_PEAK * dist / v), np.sqrt(np.max(_S2_PEAK * dist / a)), 10 * self.dt))
+        self._return_t0, self._return_T = t, T
+        self._phase = self.RETURN
+
+    def _play(self, m: Measurement) -> None:
+        self._reference(m.t - self._t0)
+        if self.part >= 0:
+            rec = self.recorders[self.part]
+            if rec.count < len(rec.t):
+                rec.append(m.t, m.q, m.qd, m.tau)
+
+    def _return(self, m: Measurement) -> None:
+        cmd, t = self.command, m.t
+        self.part = -1
+        x = (t + self.dt - self._return_t0) / self._return_T  # the reference at the end of the step
+        if x >= 1.0:
+            cmd.q_ref[:] = self._from
+            cmd.q_ref += self._delta
+            cmd.qd_ref[:] = 0.0
+            cmd.u[:] = 0.0
+            if t - self._return_t0 >= self._return_T + SETTLE:  # settled: re-run from the start
+                self._t0 = t - self.starts[self._target]
+                self.recorders[self._target].count = 0
+                self._phase = self.PLAY
+                self._play(m)
+            return
+        T = self._return_T
+        s = x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
+        ds = 30.0 * x * x * (1.0 - x) * (1.0 - x) / T
+        dds = (60.0 * x - 180.0 * x * x + 120.0 * x * x * x) / (T * T)
+        np.multiply(self._delta, s, out=cmd.q_ref)
+        cmd.q_ref += self._from
+        np.multiply(self._delta, ds, out=cmd.qd_ref)
+        np.multiply(self._delta, dds, out=cmd.u)
 
     def _reference(self, t: float) -> None:
         cmd, dt = self.command, self.dt
@@ -167,29 +335,27 @@ class ExcitationPlayer:
             cmd.u[:] = 0.0
             self.done = True
 
-    def _brake(self) -> None:
+    def _brake_only(self) -> bool:
         cmd = self.command
-        if brake_reference(cmd.q_ref, cmd.qd_ref, cmd.u, self.dt, self._u_lo, self._u_hi):
+        return bool(brake_reference(cmd.q_ref, cmd.qd_ref, cmd.u, self.dt, self._u_lo, self._u_hi))
+
+    def _brake(self) -> None:
+        if self._brake_only():
             self.done = True
+
+    def logs(self) -> list[JointLog | None]:
+        """Each trajectory's log (its completed run, or the longest run kept); None if empty."""
+        return [rec.log() if rec.count >= 2 else None for rec in self.recorders]
 
 
 class ExcitationRecorder(LoopObserver):
-    """Keeps every sample of each trajectory (t, q, qd, tau as measured)."""
+    """The player's logs (t, q, qd, tau as measured) once the loop ended (the player records)."""
 
     def __init__(self, player: ExcitationPlayer, n: int, rate_hz: float):
         self.player = player
-        self.recorders = [LogRecorder(n, int(math.ceil((traj.duration + 1.0) * rate_hz)) + 8)
-                          for traj in player.trajectories]
-
-    def on_cycle(self, loop, record) -> None:
-        m, part = record.measurement, self.player.part
-        if m is not None and part >= 0:
-            rec = self.recorders[part]
-            if rec.count < len(rec.t):
-                rec.append(m.t, m.q, m.qd, m.tau)
 
     def logs(self) -> list[JointLog | None]:
-        return [rec.log() if rec.count >= 2 else None for rec in self.recorders]
+        return self.player.logs()
 
 
 def describe(scenario: Scenario, trajectories: list[FourierExcitation]) -> str:
@@ -236,8 +402,9 @@ def run_identification(scenario: Scenario, out: Path, *, excitation: RobotExcita
 
         observers.append(ProgressBar(int(player.total * rate) + 1, f"{scenario.name}: excitation"))
     loop = ControlLoop(robot, player, clock_for(robot), observers)
-    cycles = int(math.ceil((player.total + 0.5) * rate))
-    result = loop.run(cycles, should_stop=lambda: player.done)
+    # no cycle budget: the player ends by itself (each trajectory runs at most 1 + MAX_RERUNS
+    # times, each braking and return is bounded)
+    result = loop.run(None, should_stop=lambda: player.done)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     logs = recorder.logs()
@@ -248,7 +415,7 @@ def run_identification(scenario: Scenario, out: Path, *, excitation: RobotExcita
     if result.status != "ok" or player.stop_cause is not None:
         why = result.error or player.stop_cause or result.status
         raise IdentificationAborted(f"the excitation stopped after {result.cycles} cycles: {why}; "
-                                    f"nothing was identified (logs kept in {out})")
+                                    f"nothing was identified (logs kept in {out}; re-runs: {len(player.reruns)})")
     delay = 0.0
     if isinstance(robot, SimRobot):  # the plant logs the torque of the last plant step with its state
         delay = 0.5 / robot.plant.config.rate_hz
@@ -261,7 +428,11 @@ def run_identification(scenario: Scenario, out: Path, *, excitation: RobotExcita
               "validation": str(out / "validation.csv") + " (another trajectory)",
               "identification_duration_s": trajectories[0].duration,
               "validation_duration_s": trajectories[1].duration, "rate_hz": rate,
-              "missed_cycles": int(result.missed_cycles), "torque_delay_s": delay}
+              "missed_cycles": int(result.missed_cycles), "torque_delay_s": delay,
+              # gaps longer than MAX_GAP samples: the trajectory was braked and re-run from its start
+              "excitation_reruns": [dict(r, trajectory=("identification", "validation")[r["trajectory"]])
+                                    for r in player.reruns],
+              "excitation_kept_partial": [("identification", "validation")[j] for j in player.kept]}
     report = build_report(model, run, "friction+inertia", source)
     report["payload"] = apparent_payload(model, run.results["friction+inertia"].model(model))
     report["wall_time_s"] = time.perf_counter() - start
