@@ -80,21 +80,26 @@ def truth_figures(rec: dict, session: int) -> dict:
     return out
 
 
-@pytest.mark.timeout(600)
+@pytest.mark.timeout(1200)
 def test_identify_then_guide_on_franky_sim(tmp_path):
     pushes = [(2, a, b, force, (0.0, 0.0, 0.0)) for a, b, force, _ in SEGMENTS]
     sim = franka_sim.FrankaSim(dict(pushes=pushes, out=str(tmp_path / "truth.npz"),
-                                    wall_limit=500.0))
+                                    wall_limit=1100.0))
     host = sim.start()
     figures = {}
     try:
         ident = tmp_path / "identified"
         start = time.monotonic()
         r = cli("identify", "--scenario", str(scenario(tmp_path / "id.toml", host, "nominal")), "--out", str(ident),
-                "--yes", "--excitation", "4", "--quiet", timeout=300)
+                "--yes", "--excitation", "4", "--quiet", timeout=600)  # re-runs after a long gap take longer
         figures["identify_wall_s"] = time.monotonic() - start
         assert r.returncode == 0, r.stderr[-2000:]
         report = json.loads((ident / "validation.json").read_text())
+        # gaps longer than MAX_GAP (the CI VM's 100 ms vCPU stalls) re-ran a trajectory: listed
+        figures["excitation_reruns"] = report["source"]["excitation_reruns"]
+        figures["excitation_kept_partial"] = report["source"]["excitation_kept_partial"]
+        assert all(r["trajectory"] in ("identification", "validation") and r["missed"] >= 20
+                   for r in figures["excitation_reruns"]), figures["excitation_reruns"]
         start = time.monotonic()
         r = cli("drive", str(scenario(tmp_path / "drive.toml", host, str(ident))), "--out", str(tmp_path / "drive"),
                 "--quiet", timeout=240)

@@ -149,3 +149,24 @@ def test_reruns_are_bounded_and_the_longest_run_is_kept_when_it_covered_enough(p
     assert len(player.reruns) == MAX_RERUNS and player.kept == []
     assert np.abs(refs[-1][1]).max() == 0.0  # braked to rest
     check_limits(panda, player, refs)
+
+
+def test_a_gap_while_returning_to_the_start_brakes_and_returns_again(panda):
+    cut = once(0.5, 5 * MAX_GAP)
+    state = {"returning": 0, "done": False}
+
+    def gaps(k, t, player):
+        if player._phase == ExcitationPlayer.RETURN and not state["done"]:
+            state["returning"] += 1
+            if state["returning"] == 50:  # well inside the return
+                state["done"] = True
+                return 5 * MAX_GAP
+        return cut(k, t, player)
+
+    player, _, refs, events = play(panda, gaps)
+    assert state["done"] and player.stop_cause is None, player.stop_cause
+    assert len(player.reruns) == 1  # the return's gap costs no re-run of the trajectory
+    assert [e.info["outcome"] for e in events if e.info.get("outcome", "").startswith("brake_and")] == \
+        ["brake_and_rerun", "brake_and_return"]
+    assert all(continuous(log, traj) for log, traj in zip(player.logs(), player.trajectories))
+    check_limits(panda, player, refs)

@@ -121,6 +121,14 @@ class ExcitationPlayer:
             t += traj.duration + REST_BETWEEN
         self.total = t - REST_BETWEEN
         self._u_lo, self._u_hi = -np.asarray(model.qdd_max), np.asarray(model.qdd_max)
+        # each trajectory sampled once on the robot's period (times, q, qd, qdd): the cycle
+        # interpolates linearly instead of evaluating the Fourier series (0.25 ms a call,
+        # 0.8 ms on a loaded host, most of the 1 ms period)
+        self._tables = []
+        for traj in trajectories:
+            times = np.minimum(np.arange(int(math.ceil(traj.duration / dt - 1e-9)) + 1) * dt, traj.duration)
+            self._tables.append((times, *traj.evaluate(times)))
+        self._tmp = np.zeros(n)
         capacity = [int(math.ceil((traj.duration + 1.0) / dt)) + 8 for traj in trajectories]
         self.recorders = [LogRecorder(n, c) for c in capacity]   # the current run of each trajectory
         self._longest = [LogRecorder(n, c) for c in capacity]    # its longest run cut short
@@ -137,6 +145,7 @@ class ExcitationPlayer:
         self._return_t0 = 0.0
         self._return_T = 0.0
         self._runs = [0] * len(trajectories)
+        self._return_gaps = 0         # gaps longer than MAX_GAP while returning to the current target
         self._t0 = 0.0
         self._last_t: float | None = None
 
@@ -157,6 +166,7 @@ class ExcitationPlayer:
         self.kept.clear()
         self._events.clear()
         self._runs = [0] * len(self.trajectories)
+        self._return_gaps = 0
         for rec in self.recorders + self._longest:
             rec.count = 0
         center = self.trajectories[0].center
@@ -221,18 +231,26 @@ class ExcitationPlayer:
                 return True  # all recorded: the robot rests at the centre until the end
             if local_before < self.starts[j] - 1e-9 and local_now < self.starts[j] - 1e-9:
                 return True  # resting before trajectory j, which has not started yet
-        elif self._target >= len(self.trajectories):
-            return False  # braking after the last trajectory was kept: braking goes on
-        else:
-            j = self._target  # braking or returning: the return starts over
+        elif self._phase == self.BRAKE:
+            return False  # braking already: it goes on
+        else:  # returning to the start: brake again, then a new return from where it stopped
+            self._return_gaps += 1
+            if self._return_gaps > MAX_RERUNS:
+                self.stop_cause = (f"missed_samples: {self._return_gaps} gaps longer than MAX_GAP = {MAX_GAP} "
+                                   f"samples while returning to trajectory {self._target}'s start "
+                                   f"(MAX_RERUNS = {MAX_RERUNS})")
+                return False
+            self._events.append(Event.of(t, EventKind.MISSED_SAMPLES, outcome="brake_and_return",
+                                         trajectory=self._target))
+            self._phase = self.BRAKE
+            return False
         missed = int(round((t - last) / self.dt)) - 1 if last is not None else -1
         rec = self.recorders[j]
         covered = self._covered(rec, j)
-        if self._phase == self.PLAY:
-            longest = self._longest[j]
-            if rec.count > longest.count:  # keep the longest run cut short (swap the buffers)
-                self.recorders[j], self._longest[j] = longest, rec
-            self.recorders[j].count = 0
+        longest = self._longest[j]
+        if rec.count > longest.count:  # keep the longest run cut short (swap the buffers)
+            self.recorders[j], self._longest[j] = longest, rec
+        self.recorders[j].count = 0
         self._runs[j] += 1
         info = {"t": float(t), "trajectory": j, "missed": missed, "covered": covered}
         if self._runs[j] <= MAX_RERUNS:
@@ -268,7 +286,9 @@ class ExcitationPlayer:
         return float((rec.t[rec.count - 1] - rec.t[0]) / self.trajectories[j].duration)
 
     def _begin_return(self, t: float) -> None:
-        """At rest after braking: plan the rest-to-rest move to the target trajectory's start."""
+        """At rest after braking: plan the rest-to-rest move to the target trajectory's start,
+        ``q0 + (q1 - q0) s(x)``, x = (t - t0) / T, T the shortest time that keeps every joint
+        within the excitation's speed and acceleration fractions of its limits."""
         if self._target >= len(self.trajectories):
             self.done = True  # the last trajectory was kept: nothing left to play
             return
@@ -303,6 +323,7 @@ class ExcitationPlayer:
             if t - self._return_t0 >= self._return_T + SETTLE:  # settled: re-run from the start
                 self._t0 = t - self.starts[self._target]
                 self.recorders[self._target].count = 0
+                self._return_gaps = 0
                 self._phase = self.PLAY
                 self._play(m)
             return
@@ -324,16 +345,28 @@ class ExcitationPlayer:
                 local = t - self.starts[i]
                 if local <= traj.duration:
                     self.part = i
-                end = min(local + dt, traj.duration)  # the reference at the end of the step
-                q, qd, qdd = traj.evaluate(end)
-                cmd.q_ref[:] = q
-                cmd.qd_ref[:] = qd
-                cmd.u[:] = qdd
+                end = min(max(local + dt, 0.0), traj.duration)  # the reference at the end of the step
+                self._lookup(i, end)
                 break
         if t >= self.total:
             cmd.qd_ref[:] = 0.0
             cmd.u[:] = 0.0
             self.done = True
+
+    def _lookup(self, i: int, t: float) -> None:
+        """Trajectory i's (q, qd, qdd) at local time t [s] into the command, linearly
+        interpolated in its table (no allocation)."""
+        times, Q, QD, QDD = self._tables[i]
+        k = min(int(t / self.dt), len(times) - 2)
+        if k < 0:
+            k = 0
+        span = times[k + 1] - times[k]
+        f = (t - times[k]) / span if span > 0.0 else 0.0
+        cmd, tmp = self.command, self._tmp
+        for table, out in ((Q, cmd.q_ref), (QD, cmd.qd_ref), (QDD, cmd.u)):
+            np.subtract(table[k + 1], table[k], out=tmp)
+            tmp *= f
+            np.add(table[k], tmp, out=out)
 
     def _brake_only(self) -> bool:
         cmd = self.command
