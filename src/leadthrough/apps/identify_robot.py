@@ -38,9 +38,9 @@ from ..controller.command import Command, Measurement, overall_status
 from ..controller.supervisor import Outcome, Supervisor
 from ..errors import LeadThroughError
 from ..estimation.datalog import JointLog, LogRecorder
-from ..events import Event, EventKind
 from ..estimation.excitation import ExcitationConfig, FourierExcitation
 from ..estimation.identification import IdentificationConfig
+from ..events import Event, EventKind
 from ..io.files import write_text_atomic
 from ..io.joint_log_csv import write_csv
 from ..loop import ControlLoop, LoopObserver
