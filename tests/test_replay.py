@@ -22,7 +22,7 @@ from leadthrough.scenario.schema import load_scenario, scenario_from_dict
 from leadthrough.apps.teach_commands import build_parser
 from leadthrough.teach.program import Program, Waypoint, program_from_waypoints
 from leadthrough.teach.replay import ReplayConfig, Replayer, ReplayRefused, ReplaySetup
-from leadthrough.teach.replay.plan import _ruckig
+from leadthrough.teach.rest_to_rest import rest_to_rest
 from leadthrough.io.robot_files import robot_from_urdf
 
 TEACH = Path(__file__).parent.parent / "scenarios" / "teach.toml"
@@ -149,7 +149,7 @@ def test_joint_moves_are_time_optimal_and_capped_by_tcp_speed(ur5):
     assert velocity.max() <= 1 + 1e-9 and acceleration.max() <= 1 + 1e-9
     assert max(velocity.max(), acceleration.max()) > 0.99
     assert a.speed_scale == 1.0 and a.duration == pytest.approx(a.bound)
-    bound = _ruckig(q0, q1, f * ur5.qd_max, f * f * ur5.qdd_max, f ** 3 * ur5.qdd_max / 0.05).duration
+    bound = rest_to_rest(q0, q1, f * ur5.qd_max, f * f * ur5.qdd_max, f ** 3 * ur5.qdd_max / 0.05).duration
     assert a.bound == pytest.approx(bound)
     assert c.speed_scale < 1.0 and c.check.tcp_speed_max <= setup.controller.motion.v_max
     assert c.duration > c.bound

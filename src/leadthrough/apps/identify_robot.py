@@ -52,6 +52,7 @@ from ..scenario.runner import build_model, initial_pose
 from ..scenario.schema import Scenario
 from ..sim.hand import ScriptedOperator
 from ..sim.sim_robot import SimRobot
+from ..teach.rest_to_rest import rest_to_rest
 from .identify import build_report, identify_from_logs, markdown_report, write_outputs
 
 REST_BETWEEN = 1.0  # [s] at rest between the identification and the validation trajectory
@@ -60,10 +61,7 @@ START_TOLERANCE = 0.01  # [rad] the robot may not have moved between reading its
 MAX_RERUNS = 3  # [-] re-runs of one trajectory after gaps longer than MAX_GAP
 KEEP_FRACTION = 0.8  # [-] of its duration that a trajectory's longest run must cover when every run was cut short
 SETTLE = 0.2  # [s] at rest at the trajectory's start before a re-run
-# the rest-to-rest return to a trajectory's start, q0 + (q1 - q0) s(x), s = 10x^3 - 15x^4 + 6x^5
-# (zero velocity and acceleration at both ends): peak s' = 15/8, peak s'' = 10/sqrt(3)
-_S1_PEAK = 15.0 / 8.0
-_S2_PEAK = 10.0 / math.sqrt(3.0)
+RETURN_JERK_TIME = 0.1  # [s] the return's jerk limit is its acceleration limit / this
 
 
 class NotConfirmed(LeadThroughError):
@@ -132,8 +130,7 @@ class ExcitationPlayer:
         capacity = [int(math.ceil((traj.duration + 1.0) / dt)) + 8 for traj in trajectories]
         self.recorders = [LogRecorder(n, c) for c in capacity]   # the current run of each trajectory
         self._longest = [LogRecorder(n, c) for c in capacity]    # its longest run cut short
-        self._from = np.zeros(n)      # [rad] the return's start (braked to rest)
-        self._delta = np.zeros(n)     # [rad] the return's travel
+        self._return = None           # ruckig's rest-to-rest move to the target trajectory's start
         self.part = -1
         self.done = False
         self.stop_cause: str | None = None
@@ -143,7 +140,6 @@ class ExcitationPlayer:
         self._phase = self.PLAY
         self._target = 0              # the trajectory that the return leads to
         self._return_t0 = 0.0
-        self._return_T = 0.0
         self._runs = [0] * len(trajectories)
         self._return_gaps = 0         # gaps longer than MAX_GAP while returning to the current target
         self._t0 = 0.0
@@ -210,7 +206,7 @@ class ExcitationPlayer:
             if self._brake_only():
                 self._begin_return(m.t)
         else:
-            self._return(m)
+            self._return_step(m)
         cmd.safety = outcome
         cmd.protective_stop = sup.stopped
         moving_on = self.stop_cause is None and self._phase == self.PLAY
@@ -286,22 +282,19 @@ class ExcitationPlayer:
         return float((rec.t[rec.count - 1] - rec.t[0]) / self.trajectories[j].duration)
 
     def _begin_return(self, t: float) -> None:
-        """At rest after braking: plan the rest-to-rest move to the target trajectory's start,
-        ``q0 + (q1 - q0) s(x)``, x = (t - t0) / T, T the shortest time that keeps every joint
-        within the excitation's speed and acceleration fractions of its limits."""
+        """At rest after braking: ruckig's time-optimal rest-to-rest move to the target
+        trajectory's start, within the excitation's speed and acceleration fractions of the
+        joint limits (jerk: acceleration / ``RETURN_JERK_TIME``)."""
         if self._target >= len(self.trajectories):
             self.done = True  # the last trajectory was kept: nothing left to play
             return
         traj = self.trajectories[self._target]
-        cmd = self.command
-        self._from[:] = cmd.q_ref
-        np.subtract(traj.center, cmd.q_ref, out=self._delta)  # every trajectory starts at rest at its centre
         cfg = traj.config
-        v = cfg.speed_fraction * np.asarray(self.model.qd_max)
         a = cfg.acceleration_fraction * np.asarray(self.model.qdd_max)
-        dist = np.abs(self._delta)
-        T = float(max(np.max(_S1_PEAK * dist / v), np.sqrt(np.max(_S2_PEAK * dist / a)), 10 * self.dt))
-        self._return_t0, self._return_T = t, T
+        # every trajectory starts at rest at its centre
+        self._return = rest_to_rest(self.command.q_ref, traj.center, cfg.speed_fraction * np.asarray(self.model.qd_max),
+                                    a, a / RETURN_JERK_TIME)
+        self._return_t0 = t
         self._phase = self.RETURN
 
     def _play(self, m: Measurement) -> None:
@@ -311,30 +304,24 @@ class ExcitationPlayer:
             if rec.count < len(rec.t):
                 rec.append(m.t, m.q, m.qd, m.tau)
 
-    def _return(self, m: Measurement) -> None:
-        cmd, t = self.command, m.t
+    def _return_step(self, m: Measurement) -> None:
+        cmd, t, move = self.command, m.t, self._return
         self.part = -1
-        x = (t + self.dt - self._return_t0) / self._return_T  # the reference at the end of the step
-        if x >= 1.0:
-            cmd.q_ref[:] = self._from
-            cmd.q_ref += self._delta
+        local = t + self.dt - self._return_t0  # the reference at the end of the step
+        q, qd, qdd = move.at_time(min(local, move.duration))
+        cmd.q_ref[:] = q
+        if local >= move.duration:
             cmd.qd_ref[:] = 0.0
             cmd.u[:] = 0.0
-            if t - self._return_t0 >= self._return_T + SETTLE:  # settled: re-run from the start
+            if t - self._return_t0 >= move.duration + SETTLE:  # settled: re-run from the start
                 self._t0 = t - self.starts[self._target]
                 self.recorders[self._target].count = 0
                 self._return_gaps = 0
                 self._phase = self.PLAY
                 self._play(m)
             return
-        T = self._return_T
-        s = x * x * x * (10.0 + x * (-15.0 + 6.0 * x))
-        ds = 30.0 * x * x * (1.0 - x) * (1.0 - x) / T
-        dds = (60.0 * x - 180.0 * x * x + 120.0 * x * x * x) / (T * T)
-        np.multiply(self._delta, s, out=cmd.q_ref)
-        cmd.q_ref += self._from
-        np.multiply(self._delta, ds, out=cmd.qd_ref)
-        np.multiply(self._delta, dds, out=cmd.u)
+        cmd.qd_ref[:] = qd
+        cmd.u[:] = qdd
 
     def _reference(self, t: float) -> None:
         cmd, dt = self.command, self.dt

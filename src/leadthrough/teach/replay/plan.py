@@ -23,11 +23,11 @@ import math
 import numpy as np
 import pinocchio as pin
 
-from ...errors import LeadThroughError
 from ...motion.stage import MotionStage, MotionStatus
 from ...motion.task import fill_pose_task
 from ...motion.task_target import TaskTarget
 from ..program import Program, Waypoint
+from ..rest_to_rest import rest_to_rest
 from ..program_check import WaypointRejected, check_waypoints
 from .check import PathChecker, PlannedMove
 from .setup import ReplayConfig, ReplayRefused, ReplaySetup
@@ -94,7 +94,7 @@ class Planner:
             j = outside[0]
             raise ReplayRefused(index, w, f"joint {model.joint_names[j]} = {target[j]:.6g} rad is outside "
                                 f"its limits [{model.q_min[j]:.6g}, {model.q_max[j]:.6g}]")
-        bound_traj = _ruckig(q0, target, model.qd_max * f, model.qdd_max * f * f,
+        bound_traj = rest_to_rest(q0, target, model.qd_max * f, model.qdd_max * f * f,
                              model.qdd_max / self.config.jerk_time * f ** 3)
         bound = bound_traj.duration
         scale = min(1.0, self._margin / f)  # never more than (1 - margin) of a joint limit
@@ -121,7 +121,7 @@ class Planner:
 
     def _scaled(self, q0, target, fraction: float):
         model = self.model
-        return _ruckig(q0, target, model.qd_max * fraction, model.qdd_max * fraction ** 2,
+        return rest_to_rest(q0, target, model.qd_max * fraction, model.qdd_max * fraction ** 2,
                        model.qdd_max / self.config.jerk_time * fraction ** 3)
 
     def _joint_move(self, index: int, w: Waypoint, traj, fraction: float) -> PlannedMove:
@@ -187,7 +187,7 @@ class Planner:
         if limits:
             vs = min(v for v, _ in limits)
             as_ = min(a for _, a in limits)
-            law = _ruckig(np.zeros(1), np.ones(1), np.array([vs]), np.array([as_]),
+            law = rest_to_rest(np.zeros(1), np.ones(1), np.array([vs]), np.array([as_]),
                           np.array([as_ / rc.tcp_jerk_time]))
             duration = float(law.duration)
         else:
@@ -304,28 +304,6 @@ class Planner:
 
 
 # -- helpers --------------------------------------------------------------------------------
-def _ruckig(q0, q1, v_max, a_max, j_max):
-    """Time-optimal, jerk-limited, time-synchronised trajectory from rest at q0 to rest at q1."""
-    from ruckig import InputParameter, Result, Ruckig, Trajectory
-
-    n = len(q0)
-    inp = InputParameter(n)
-    inp.current_position = [float(v) for v in q0]
-    inp.current_velocity = [0.0] * n
-    inp.current_acceleration = [0.0] * n
-    inp.target_position = [float(v) for v in q1]
-    inp.target_velocity = [0.0] * n
-    inp.target_acceleration = [0.0] * n
-    inp.max_velocity = [float(v) for v in v_max]
-    inp.max_acceleration = [float(v) for v in a_max]
-    inp.max_jerk = [float(v) for v in j_max]
-    traj = Trajectory(n)
-    result = Ruckig(n).calculate(inp, traj)
-    if result not in (Result.Working, Result.Finished):
-        raise LeadThroughError(f"ruckig could not compute the trajectory ({result})")
-    return traj
-
-
 def _law_at(law, duration: float, t: float) -> tuple[float, float, float]:
     """(s, ds/dt, d2s/dt2) of a linear move's time law (s from 0 to 1) at t [s]."""
     if law is None:
