@@ -14,7 +14,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -29,6 +28,7 @@ from leadthrough.scenario.runner import initial_pose
 
 sys.path.insert(0, str(Path(__file__).parent / "golden"))
 from golden_cases import CASES, scenario_of  # noqa: E402
+from mtrace import MALLOC_DEBUG, mtrace_run  # noqa: E402
 from test_native_equivalence import load_sample  # noqa: E402
 
 GOLDEN = Path(__file__).parent / "golden"
@@ -313,22 +313,13 @@ q, qd, tau = (np.ascontiguousarray(golden["measurement." + k], dtype=float) for 
 native._trace_steps(ctrl._fused, t, q, qd, tau, {extra})
 print(ctrl.command.state.name, float(np.abs(ctrl.command.q_ref - q[0]).max()))
 """
-MALLOC_DEBUG = "/lib/x86_64-linux-gnu/libc_malloc_debug.so.0"
-
-
-def traced_steps(tmp_path, case: str, extra: int) -> tuple[str, float, list[str]]:
+def traced_steps(tmp_path, case: str, extra: int) -> tuple[str, float, list[tuple[str, int]]]:
     """(the state after the fused cycles of golden ``case``, how far q_ref moved [rad], every
-    malloc line glibc's mtrace logged during them) in a subprocess with libc_malloc_debug."""
-    trace = tmp_path / f"steps-{case}-{extra}.trace"
+    malloc glibc's mtrace logged during them) in a subprocess with libc_malloc_debug."""
     script = STEPS_TRACE.format(tests=str(Path(__file__).parent), case=case, extra=extra)
-    env = {**os.environ, "LD_PRELOAD": MALLOC_DEBUG, "MALLOC_TRACE": str(trace),
-           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    state, moved = out.stdout.split()[-2:]
-    lines = trace.read_text().splitlines()
-    assert lines and lines[0].startswith("= Start")  # mtrace was active
-    return state, float(moved), [line for line in lines if " + 0x" in line]
+    stdout, allocated, _ = mtrace_run(script, tmp_path / f"steps-{case}-{extra}.trace")
+    state, moved = stdout.split()[-2:]
+    return state, float(moved), allocated
 
 
 @pytest.mark.skipif(not os.path.exists(MALLOC_DEBUG), reason="glibc's malloc debug library (mtrace) is not installed")

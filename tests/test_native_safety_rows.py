@@ -12,8 +12,6 @@ from __future__ import annotations
 
 import math
 import os
-import subprocess
-import sys
 import textwrap
 
 import numpy as np
@@ -25,6 +23,7 @@ from leadthrough.io.robot_files import load_robot
 from leadthrough.motion import BoxObstacle, ConvexObstacle, PointObstacle, SafetyConstraints
 from leadthrough.motion.kinematics import ReferenceKinematics
 from leadthrough.motion.native_rows import NativeSafetyConstraints
+from mtrace import MALLOC_DEBUG, mtrace_run
 
 TOL = 1e-9        # rows
 DIST_TOL = 1e-12  # [m] distances
@@ -276,23 +275,12 @@ COAL_TRACE = textwrap.dedent("""
         queries += nat._core.pair_count
     print(rows, queries)
 """)
-MALLOC_DEBUG = "/lib/x86_64-linux-gnu/libc_malloc_debug.so.0"
-
-
 def traced_allocations(tmp_path, formulation, extra):
     """(rows built, coal distance queries, [(address, size)] of the malloc calls, the
     addresses freed) of 200 native updates traced by glibc's mtrace in a subprocess."""
-    trace = tmp_path / f"malloc-{formulation}-{extra}.trace"
     script = COAL_TRACE.format(tests=os.path.dirname(__file__), formulation=formulation, extra=extra)
-    env = {**os.environ, "LD_PRELOAD": MALLOC_DEBUG, "MALLOC_TRACE": str(trace),
-           "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
-    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    rows, queries = map(int, out.stdout.split()[-2:])
-    lines = trace.read_text().splitlines()
-    assert lines and lines[0].startswith("= Start")  # mtrace was active
-    allocated = [(line.split()[-2], int(line.split()[-1], 16)) for line in lines if " + 0x" in line]
-    freed = [line.split()[-1] for line in lines if " - 0x" in line]
+    stdout, allocated, freed = mtrace_run(script, tmp_path / f"malloc-{formulation}-{extra}.trace")
+    rows, queries = map(int, stdout.split()[-2:])
     return rows, queries, allocated, freed
 
 
