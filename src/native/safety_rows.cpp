@@ -201,12 +201,13 @@ int SafetyConstraints::leading_vertex(int pair, int r, int row, const double* qd
   for (int j = 0; j < n; ++j) twist += (support_(body, j) * qd[j]) * J.col(j);
   const Eigen::Vector3d nr = normals_.row(r).transpose();
   const Eigen::Vector3d w = twist.tail<3>();
-  Eigen::Vector3d g = cross(nr, w);
-  for (int c = 0; c < 3; ++c) g[c] = g[c] * braking_time_ + nr[c];
+  const Eigen::Vector3d nw = cross(nr, w);  // n x omega
+  Eigen::Vector3d g;
+  for (int c = 0; c < 3; ++c) g[c] = nw[c] * braking_time_ + nr[c];
   double* point = points_.row(row).data();
   if (query.leading_point(pair, g.data(), support_band_, point, heights_.data() + row) < 0) return 0;
   // slacks h - clear - T_s n . v_p, n . v_p = n . v_o + p . (n x omega), of the vertex and the witness
-  const double nwx = nr[1] * w[2] - nr[2] * w[1], nwy = nr[2] * w[0] - nr[0] * w[2], nwz = nr[0] * w[1] - nr[1] * w[0];
+  const double nwx = nw[0], nwy = nw[1], nwz = nw[2];
   const double along = nr[0] * twist[0] + nr[1] * twist[1] + nr[2] * twist[2];
   const double slack =
       heights_[row] - clear_ - braking_time_ * (along + point[0] * nwx + point[1] * nwy + point[2] * nwz);

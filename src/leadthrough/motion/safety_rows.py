@@ -273,6 +273,7 @@ class SafetyConstraints:
         self._wv = np.zeros((rows_max, 3))
         self._lead_qd = np.zeros(n)        # _leading_vertex: qd on the body's joints, its twist
         self._lead_twist = np.zeros(6)
+        self._lead_nw = np.zeros(3)           # n x omega
         self._lead_direction = np.zeros(3)
         if self.formulation == "vertex":
             # row labels of one pair's block, tiled for up to k pairs: sliced, never rebuilt
@@ -494,9 +495,9 @@ class SafetyConstraints:
         np.multiply(self._support[i], qd, out=qm)
         np.dot(data.J, qm, out=twist)                      # (v_o, omega) of the body
         n = self._normals[r]
-        g = self._lead_direction
-        _cross(n[None], twist[None, 3:], g[None])          # n x omega
-        g *= self.braking_time
+        nw, g = self._lead_nw, self._lead_direction
+        _cross(n[None], twist[None, 3:], nw[None])         # n x omega
+        np.multiply(nw, self.braking_time, out=g)
         g += n
         point = self._points[row:row + 1]
         height = self._heights[row:row + 1]
@@ -504,8 +505,7 @@ class SafetyConstraints:
             return 0
         nx, ny, nz = n.tolist()
         vx, vy, vz = twist[:3].tolist()
-        wx, wy, wz = twist[3:].tolist()
-        nwx, nwy, nwz = ny * wz - nz * wy, nz * wx - nx * wz, nx * wy - ny * wx  # n x omega
+        nwx, nwy, nwz = nw.tolist()
         along = nx * vx + ny * vy + nz * vz
         px, py, pz = point[0].tolist()
         ox, oy, oz = self._points[r].tolist()  # the witness (height d)
