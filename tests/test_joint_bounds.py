@@ -12,29 +12,39 @@ QD_MAX, QDD_MAX = np.array([2.0, 1.0, 3.0]), np.array([10.0, 5.0, 20.0])
 MARGIN = 0.01
 
 
-@settings(max_examples=300, deadline=None)
+COPIES = 16  # independent 3-joint copies per example, stacked into one 3 x COPIES-joint bound
+POLICIES = ("random", "extreme", "push_up", "push_down")
+
+
+def _stacked(x: np.ndarray) -> np.ndarray:
+    return np.tile(x, COPIES)
+
+
+@settings(max_examples=40, deadline=None)
 @given(dt=st.sampled_from([0.001, 0.004]), seed=st.integers(0, 2**32 - 1),
-       start=st.floats(-0.9, 0.9), policy=st.sampled_from(["random", "extreme", "push_up", "push_down"]))
-def test_every_admissible_input_keeps_the_limits(dt, seed, start, policy):
+       starts=st.lists(st.floats(-0.9, 0.9), min_size=COPIES, max_size=COPIES),
+       policies=st.lists(st.sampled_from(POLICIES), min_size=COPIES, max_size=COPIES))
+def test_every_admissible_input_keeps_the_limits(dt, seed, starts, policies):
+    """640 scenarios per run: each copy is its own start and input policy; the bounds are
+    per joint, so stacking copies changes nothing for any of them."""
     rng = np.random.default_rng(seed)
-    bounds = JointAccelerationBounds(Q_MIN, Q_MAX, QD_MAX, QDD_MAX, dt, position_margin=MARGIN)
-    ref = ReferenceIntegrator(3, dt)
-    ref.reset(np.array([start, start * 0.5 - 0.7, 0.0]))
+    n = 3 * COPIES
+    q_min, q_max = _stacked(Q_MIN), _stacked(Q_MAX)
+    qd_max, qdd_max = _stacked(QD_MAX), _stacked(QDD_MAX)
+    bounds = JointAccelerationBounds(q_min, q_max, qd_max, qdd_max, dt, position_margin=MARGIN)
+    ref = ReferenceIntegrator(n, dt)
+    start = np.asarray(starts)
+    ref.reset(np.column_stack([start, start * 0.5 - 0.7, np.zeros(COPIES)]).ravel())
+    policy = np.repeat(np.asarray(policies), 3)
     for _ in range(int(1.5 / dt)):
         lo, hi = bounds.update(ref.q, ref.qd)
         assert np.all(lo <= hi + 1e-12)
-        assert np.all(lo >= -QDD_MAX - 1e-12) and np.all(hi <= QDD_MAX + 1e-12)
-        if policy == "random":
-            u = rng.uniform(lo, hi)
-        elif policy == "extreme":
-            u = np.where(rng.uniform(size=3) < 0.5, lo, hi)
-        elif policy == "push_up":
-            u = hi.copy()
-        else:
-            u = lo.copy()
+        assert np.all(lo >= -qdd_max - 1e-12) and np.all(hi <= qdd_max + 1e-12)
+        u = np.select([policy == "random", policy == "extreme", policy == "push_up"],
+                      [rng.uniform(lo, hi), np.where(rng.uniform(size=n) < 0.5, lo, hi), hi], lo)
         ref.step(u)
-        assert np.all(ref.q <= Q_MAX - MARGIN + 1e-9) and np.all(ref.q >= Q_MIN + MARGIN - 1e-9)
-        assert np.all(np.abs(ref.qd) <= QD_MAX + 1e-9)
+        assert np.all(ref.q <= q_max - MARGIN + 1e-9) and np.all(ref.q >= q_min + MARGIN - 1e-9)
+        assert np.all(np.abs(ref.qd) <= qd_max + 1e-9)
 
 
 def test_pushing_into_a_limit_stops_at_it():
