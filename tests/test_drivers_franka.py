@@ -91,15 +91,19 @@ def test_identify_then_guide_on_franky_sim(tmp_path):
         ident = tmp_path / "identified"
         start = time.monotonic()
         r = cli("identify", "--scenario", str(scenario(tmp_path / "id.toml", host, "nominal")), "--out", str(ident),
-                "--yes", "--excitation", "4", "--quiet", timeout=600)  # re-runs after a long gap take longer
+                "--yes", "--excitation", "4", "--quiet", timeout=600)  # resumes after long gaps take longer
         figures["identify_wall_s"] = time.monotonic() - start
         assert r.returncode == 0, r.stderr[-2000:]
         report = json.loads((ident / "validation.json").read_text())
-        # gaps longer than MAX_GAP (the CI VM's 100 ms vCPU stalls) re-ran a trajectory: listed
-        figures["excitation_reruns"] = report["source"]["excitation_reruns"]
-        figures["excitation_kept_partial"] = report["source"]["excitation_kept_partial"]
-        assert all(r["trajectory"] in ("identification", "validation") and r["missed"] >= 20
-                   for r in figures["excitation_reruns"]), figures["excitation_reruns"]
+        # gaps longer than MAX_GAP (the CI VM's 100 ms vCPU stalls) braked and joined the
+        # trajectory again a little before the cut: listed, and every trajectory covered
+        source = report["source"]
+        for key in ("excitation_resumes", "excitation_reruns", "excitation_coverage", "fit_segments"):
+            figures[key] = source[key]
+        assert all(r["trajectory"] in ("identification", "validation") and r["missed"] > 20
+                   for r in source["excitation_resumes"] + source["excitation_reruns"]), source["excitation_resumes"]
+        assert all(c == pytest.approx(1.0, abs=2e-3) for c in source["excitation_coverage"].values()), \
+            source["excitation_coverage"]
         start = time.monotonic()
         r = cli("drive", str(scenario(tmp_path / "drive.toml", host, str(ident))), "--out", str(tmp_path / "drive"),
                 "--quiet", timeout=240)

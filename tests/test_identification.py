@@ -7,7 +7,7 @@ import pinocchio as pin
 import pytest
 
 from leadthrough.cli import main
-from leadthrough.errors import ConfigError
+from leadthrough.errors import ConfigError, DataError
 from leadthrough.estimation import (ExcitationConfig, FilterConfig, FourierExcitation, IdentificationConfig,
                                     InertialParameters, JointLog, apply_inertial_parameters, identify, is_plausible,
                                     preprocess, project_plausible, validation_table)
@@ -83,6 +83,70 @@ def test_friction_is_recovered_within_10_percent_from_noisy_data(panda, exact_in
     assert np.all(np.abs(result.friction.viscous / VISCOUS - 1.0) < 0.10)
     assert np.all(np.abs(result.friction.static / STATIC - 1.0) < 0.10)
     assert result.inertia is None and result.model(panda) is panda
+
+
+def cut(log, spans):
+    """The log without the samples whose t [s] falls in one of ``spans`` ((from, to), ...)."""
+    keep = np.ones(len(log), dtype=bool)
+    for a, b in spans:
+        keep &= ~((log.t >= a) & (log.t < b))
+    return JointLog(log.t[keep], log.q[keep], log.qd[keep], log.tau[keep]), keep
+
+
+def test_a_log_cut_in_two_places_identifies_what_the_whole_log_does(panda, exact_inertia_logs):
+    """Segments (a robot that braked and re-joined its trajectory): the log is cut at each gap
+    longer than max_gap periods, each segment filtered on its own; the friction identified
+    differs from the uncut log's by less than 3 % (Fv, Fs) and 10 % (eps), and stays within
+    10 % of the truth. No filtered sample lies within ``trim`` of a cut."""
+    log, _ = exact_inertia_logs
+    T = log.t[-1] - log.t[0]
+    gaps = [(log.t[0] + 0.3 * T, log.t[0] + 0.3 * T + 0.1), (log.t[0] + 0.6 * T, log.t[0] + 0.6 * T + 0.25)]
+    pieces, _ = cut(log, gaps)
+    whole = identify(panda, preprocess(log, DELAY), IdentificationConfig(method="friction", filter=DELAY)).friction
+    data = preprocess(pieces, DELAY)
+    assert len(data.segments) == 3 and data.dropped == ()
+    part = identify(panda, data, IdentificationConfig(method="friction", filter=DELAY)).friction
+    np.testing.assert_allclose(part.viscous, whole.viscous, rtol=0.03)
+    np.testing.assert_allclose(part.static, whole.static, rtol=0.03)
+    np.testing.assert_allclose(part.eps_per_joint, whole.eps_per_joint, rtol=0.10)
+    assert np.all(np.abs(part.viscous / VISCOUS - 1.0) < 0.10)
+    assert np.all(np.abs(part.static / STATIC - 1.0) < 0.10)
+    # trimmed at every edge: nothing within trim of a cut (nor of the log's ends)
+    trim, dt = DELAY.trim, log.dt
+    edges = [(log.t[0], log.t[0])] + [(pieces.t[pieces.t < a][-1], pieces.t[pieces.t >= b][0]) for a, b in gaps] \
+        + [(log.t[-1], log.t[-1])]
+    for before, after in edges:
+        inside = (data.t > before - trim + 0.5 * dt) & (data.t < after + trim - 0.5 * dt)
+        assert not inside.any(), (before, after, data.t[inside])
+    assert np.all(np.diff(data.t) > 0)
+
+
+def test_a_segment_too_short_to_filter_is_dropped_and_listed(panda):
+    exc = FourierExcitation(panda, ExcitationConfig(fast_duration=3.0, slow_duration=0.0, crawl_duration=0.0))
+    t = np.arange(0.0, exc.duration, 1e-3)
+    q, qd, qdd = exc.evaluate(t)
+    tau = np.array([panda.inverse_dynamics(a, b, c, panda.friction) for a, b, c in zip(q, qd, qdd)])
+    log, keep = cut(JointLog(t, q, qd, tau), [(1.0, 1.05), (1.45, 1.5)])   # 0.4 s between the cuts
+    data = preprocess(log)
+    assert data.dropped == ((pytest.approx(1.05, abs=1.5e-3), pytest.approx(1.45, abs=1.5e-3)),)
+    assert len(data.segments) == 2
+    assert not np.any((data.t > 1.0 - 0.25) & (data.t < 1.5 + 0.25))
+    # the static regressor for another eps is each segment's, filtered on its own
+    whole = preprocess(JointLog(t, q, qd, tau))
+    first = data.t < 1.0
+    rows = np.searchsorted(whole.t, data.t[first])
+    assert np.allclose(whole.t[rows], data.t[first])
+    np.testing.assert_allclose(data.static_column(2, 0.05)[first], whole.static_column(2, 0.05)[rows], atol=0.05)
+
+
+def test_no_segment_long_enough_is_a_clear_error(panda):
+    t = np.concatenate([np.arange(200) * 1e-3 + offset for offset in (0.0, 0.3, 0.6)])
+    z = np.zeros((t.size, panda.n))
+    with pytest.raises(DataError) as err:
+        preprocess(JointLog(t, z, z, z), source="identification trajectory")
+    assert str(err.value) == ("identification trajectory: 3 continuous segments (cut at gaps longer than 5 periods "
+                              "of 0.001 s), the longest 200 samples (0.2 s): too few to filter; need a segment of "
+                              "well over 0.531 s")
 
 
 def test_each_joints_transition_velocity_is_the_simulated_frictionloss_width(panda, exact_inertia_logs):

@@ -14,7 +14,7 @@ Nothing here runs in the control loop; this is set-up time code, so it raises
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -50,6 +50,9 @@ class IdentificationRun:
     tables: dict[str, TorqueErrorTable]               # by model variant label
     identification_samples: int
     validation_samples: int
+    # per log ("identification", "validation"): the continuous segments fitted and those too
+    # short to filter, (first, last) t [s] each (estimation/identification.py ``preprocess``)
+    segments: dict = field(default_factory=dict)
 
 
 VARIANTS = ("nominal friction", "identified friction", "identified friction + inertia")
@@ -81,7 +84,9 @@ def identify_from_logs(model: RobotModel, identification: JointLog, validation: 
         _check_plausible(model, result, source, method)
     variants = variant_models(model, results)
     tables = {label: validation_table(m, f, data_val) for label, m, f in variants}
-    return IdentificationRun(results, tables, len(data_id), len(data_val)), variants
+    segments = {name: {"kept": [list(s) for s in data.segments], "dropped": [list(s) for s in data.dropped]}
+                for name, data in (("identification", data_id), ("validation", data_val))}
+    return IdentificationRun(results, tables, len(data_id), len(data_val), segments), variants
 
 
 def _preprocess(log: JointLog, cfg: IdentificationConfig, source: str):

@@ -10,14 +10,18 @@ the identification is abandoned (exit 1).
 
 A host that is not real-time misses samples now and then (measured in docs/identification.md:
 a virtual machine's vCPU is descheduled for 100 ms at a time while the robot streams on). A gap
-of up to ``MAX_GAP`` samples is ridden through (the fit's resampling bridges it); a longer one
-brakes every joint to rest within its acceleration limit, moves back to the interrupted
-trajectory's start (rest to rest, within the excitation's own speed and acceleration
-fractions) and re-runs that trajectory from the beginning with a fresh log, at most
-``MAX_RERUNS`` times per trajectory. Each log handed to the fit is thus continuous (gaps of at
-most ``MAX_GAP`` samples). Should every run of a trajectory be cut short, the longest one is
-kept if it covered ``KEEP_FRACTION`` of the trajectory; otherwise the identification is
-abandoned. The re-runs are reported (``excitation_reruns`` in validation.json).
+of up to ``MAX_GAP`` samples is ridden through (the fit's resampling bridges it). A longer one
+cuts the trajectory's log: every joint brakes to rest within its acceleration limit, then
+ruckig's time-optimal move (within the excitation's own speed and acceleration fractions of the
+joint limits) joins the trajectory *in motion* at its state (q, qd, qdd) ``RESUME_BACK`` before
+the furthest it got, and the trajectory goes on from there into a new segment of the same log
+(the brake and the join are not logged; the fit filters each segment on its own,
+estimation/identification.py ``preprocess``). Where no join within the limits exists (nor up to
+``RESUME_SEARCH`` earlier), the trajectory is re-run from its start with a fresh log, as before
+segments (rest to rest, at most ``MAX_RERUNS`` times). A gap during a join brakes again and joins
+again. At most ``MAX_RESUMES`` gaps per identification; one more abandons it (exit 1). The
+resumes, the re-runs, each trajectory's segments and coverage are reported in validation.json
+(``excitation_resumes``, ``excitation_reruns``, ``excitation_segments``, ``excitation_coverage``).
 
 Writes ``identification.csv`` and ``validation.csv`` (t, q, qd, tau as measured),
 ``friction.toml``, ``inertia.toml``, ``validation.json`` and ``validation.md`` (paper Table 2
@@ -52,17 +56,22 @@ from ..scenario.runner import build_model, initial_pose
 from ..scenario.schema import Scenario
 from ..sim.hand import ScriptedOperator
 from ..sim.sim_robot import SimRobot
-from ..teach.rest_to_rest import rest_to_rest
+from ..teach.rest_to_rest import peaks, rest_to_rest, rest_to_state
 from .identify import build_report, identify_from_logs, markdown_report, write_outputs
 
 REST_BETWEEN = 1.0  # [s] at rest between the identification and the validation trajectory
 MAX_GAP = 20  # [samples] missed in a row that the excitation rides through (the fit's resampling bridges them)
 START_TOLERANCE = 0.01  # [rad] the robot may not have moved between reading its pose and starting
-MAX_RERUNS = 3  # [-] re-runs of one trajectory after gaps longer than MAX_GAP
-KEEP_FRACTION = 0.8  # [-] of its duration that a trajectory's longest run must cover when every run was cut short
+# [s] a trajectory is joined this long before the furthest it got: more than a segment too short to
+# filter (2 x FilterConfig.trim + the Savitzky-Golay window = 0.53 s), so the trimmed segments overlap
+RESUME_BACK = 0.6
+RESUME_SEARCH = 1.0  # [s] how much further back a join is looked for when none within the limits exists
+RESUME_STEP = 0.1  # [s] between the join times tried
+MAX_RESUMES = 40  # [-] gaps longer than MAX_GAP (while a trajectory runs or is joined) per identification
+SEGMENT_SEPARATION = 2 * MAX_GAP  # [samples] at least between two segments (the fit cuts at > MAX_GAP + 5)
+MAX_RERUNS = 3  # [-] re-runs of one trajectory from its start, when no join within the limits exists
 SETTLE = 0.2  # [s] at rest at the trajectory's start before a re-run
-RETURN_JERK_TIME = 0.1  # [s] the return's jerk limit is its acceleration limit / this
-
+RETURN_JERK_TIME = 0.1  # [s] the join's jerk limit is its acceleration limit / this
 
 class NotConfirmed(LeadThroughError):
     """The user did not let the robot move."""
@@ -96,14 +105,16 @@ class ExcitationPlayer:
     belongs to (``part``: 0, 1, ... or -1 at rest or while re-positioning) and keeps each
     trajectory's samples in ``recorders`` (preallocated). ``done`` once the last one ended.
 
-    A gap longer than ``MAX_GAP`` samples brakes to rest and re-runs the interrupted
-    trajectory from its start (see the module docstring): ``reruns`` lists each one
-    ({"t", "trajectory", "missed", "covered"}), ``kept`` the trajectories whose longest
-    cut-short run was kept. On a supervisor stop, a robot that moved before the start, or
-    re-runs exhausted, the player brakes to rest and records ``stop_cause``.
+    A gap longer than ``MAX_GAP`` samples brakes to rest and resumes the interrupted
+    trajectory a little before the cut (see the module docstring): ``resumes`` lists each
+    ({"t", "trajectory", "missed", "during", "cut_at", "resume_at", "join_s"}), ``reruns`` the
+    fallbacks that re-ran a trajectory from its start with a fresh log ({"t", "trajectory",
+    "missed", "covered"}), ``segments[j]`` trajectory j's continuous segments [s, its own time].
+    On a supervisor stop, a robot that moved before the start, or resumes or re-runs
+    exhausted, the player brakes to rest and records ``stop_cause``.
     """
 
-    PLAY, BRAKE, RETURN = 0, 1, 2
+    PLAY, BRAKE, JOIN = 0, 1, 2
 
     def __init__(self, model: RobotModel, trajectories: list[FourierExcitation], dt: float, supervisor=None):
         self.model = model
@@ -127,21 +138,27 @@ class ExcitationPlayer:
             times = np.minimum(np.arange(int(math.ceil(traj.duration / dt - 1e-9)) + 1) * dt, traj.duration)
             self._tables.append((times, *traj.evaluate(times)))
         self._tmp = np.zeros(n)
-        capacity = [int(math.ceil((traj.duration + 1.0) / dt)) + 8 for traj in trajectories]
-        self.recorders = [LogRecorder(n, c) for c in capacity]   # the current run of each trajectory
-        self._longest = [LogRecorder(n, c) for c in capacity]    # its longest run cut short
-        self._return = None           # ruckig's rest-to-rest move to the target trajectory's start
+        # each trajectory once, plus what every resume plays again
+        replay = MAX_RESUMES * (RESUME_BACK + RESUME_SEARCH)
+        capacity = [int(math.ceil((traj.duration + 1.0 + replay) / dt)) + 8 for traj in trajectories]
+        self.recorders = [LogRecorder(n, c) for c in capacity]   # every segment of each trajectory
+        self._join = None             # ruckig's move to the state the trajectory is joined at
         self.part = -1
         self.done = False
         self.stop_cause: str | None = None
+        self.resumes: list[dict] = []
         self.reruns: list[dict] = []
-        self.kept: list[int] = []
+        self.segments: list[list[list[float]]] = [[] for _ in trajectories]
         self._events = []
         self._phase = self.PLAY
-        self._target = 0              # the trajectory that the return leads to
-        self._return_t0 = 0.0
+        self._target = 0              # the trajectory that the join leads to
+        self._resume_at = 0.0         # [s] in the target's own time
+        self._settle = 0.0            # [s] at rest after the join (a re-run from the start)
+        self._join_t0 = 0.0
+        self._candidates: list[float] | None = None  # join times still to try
         self._runs = [0] * len(trajectories)
-        self._return_gaps = 0         # gaps longer than MAX_GAP while returning to the current target
+        self._new_segment = True
+        self._segment_end = -math.inf  # [s] robot time of the last sample recorded
         self._t0 = 0.0
         self._last_t: float | None = None
 
@@ -158,13 +175,16 @@ class ExcitationPlayer:
         self.stop_cause = None
         self.part = -1
         self._phase = self.PLAY
+        self.resumes.clear()
         self.reruns.clear()
-        self.kept.clear()
         self._events.clear()
         self._runs = [0] * len(self.trajectories)
-        self._return_gaps = 0
-        for rec in self.recorders + self._longest:
+        self._candidates = None
+        self._new_segment = True
+        self._segment_end = -math.inf
+        for rec, spans in zip(self.recorders, self.segments):
             rec.count = 0
+            spans.clear()
         center = self.trajectories[0].center
         moved = float(np.abs(np.asarray(q) - center).max())
         if moved > START_TOLERANCE:
@@ -203,10 +223,11 @@ class ExcitationPlayer:
             self._play(m)
         elif self._phase == self.BRAKE:
             self.part = -1
-            if self._brake_only():
-                self._begin_return(m.t)
+            # at rest, and the next segment far enough from the last one for the fit to cut there
+            if self._brake_only() and m.t - self._segment_end >= SEGMENT_SEPARATION * self.dt:
+                self._begin_join(m.t)
         else:
-            self._return_step(m)
+            self._join_step(m)
         cmd.safety = outcome
         cmd.protective_stop = sup.stopped
         moving_on = self.stop_cause is None and self._phase == self.PLAY
@@ -221,51 +242,32 @@ class ExcitationPlayer:
         (at rest between trajectories, before the next one's start)."""
         local_before = (last if last is not None else t) - self._t0
         local_now = t - self._t0
+        missed = int(round((t - last) / self.dt)) - 1 if last is not None else -1
         if self._phase == self.PLAY:
             j = self._unfinished(local_before)
             if j >= len(self.trajectories):
                 return True  # all recorded: the robot rests at the centre until the end
             if local_before < self.starts[j] - 1e-9 and local_now < self.starts[j] - 1e-9:
                 return True  # resting before trajectory j, which has not started yet
+            during = "trajectory"
         elif self._phase == self.BRAKE:
             return False  # braking already: it goes on
-        else:  # returning to the start: brake again, then a new return from where it stopped
-            self._return_gaps += 1
-            if self._return_gaps > MAX_RERUNS:
-                self.stop_cause = (f"missed_samples: {self._return_gaps} gaps longer than MAX_GAP = {MAX_GAP} "
-                                   f"samples while returning to trajectory {self._target}'s start "
-                                   f"(MAX_RERUNS = {MAX_RERUNS})")
-                return False
-            self._events.append(Event.of(t, EventKind.MISSED_SAMPLES, outcome="brake_and_return",
-                                         trajectory=self._target))
-            self._phase = self.BRAKE
+        else:  # joining: brake again, then a new join from where it stopped
+            j = self._target
+            during = "join"
+        if len(self.resumes) >= MAX_RESUMES:
+            self.stop_cause = (f"missed_samples: {missed} samples missed in trajectory {j} ({during}) after "
+                               f"{len(self.resumes)} resumes (MAX_RESUMES = {MAX_RESUMES}); "
+                               f"{self.coverage(j):.0%} of it covered")
             return False
-        missed = int(round((t - last) / self.dt)) - 1 if last is not None else -1
-        rec = self.recorders[j]
-        covered = self._covered(rec, j)
-        longest = self._longest[j]
-        if rec.count > longest.count:  # keep the longest run cut short (swap the buffers)
-            self.recorders[j], self._longest[j] = longest, rec
-        self.recorders[j].count = 0
-        self._runs[j] += 1
-        info = {"t": float(t), "trajectory": j, "missed": missed, "covered": covered}
-        if self._runs[j] <= MAX_RERUNS:
-            self.reruns.append(info)
-            self._events.append(Event.of(t, EventKind.MISSED_SAMPLES, missed=missed, outcome="brake_and_rerun",
-                                         trajectory=j, rerun=self._runs[j], covered=covered))
-            self._target = j
-        else:
-            best = self._covered(self._longest[j], j)
-            if best < KEEP_FRACTION:
-                self.stop_cause = (f"missed_samples: {missed} samples missed in trajectory {j} on its "
-                                   f"{self._runs[j]}th run (MAX_RERUNS = {MAX_RERUNS}); its longest run covered "
-                                   f"{best:.0%}, KEEP_FRACTION = {KEEP_FRACTION:.0%}")
-                return False
-            self.recorders[j], self._longest[j] = self._longest[j], self.recorders[j]
-            self.kept.append(j)
-            self._events.append(Event.of(t, EventKind.MISSED_SAMPLES, missed=missed, outcome="brake_and_keep",
-                                         trajectory=j, covered=best))
-            self._target = j + 1
+        cut = self._furthest(j)
+        self.resumes.append({"t": float(t), "trajectory": j, "missed": missed, "during": during,
+                             "cut_at": cut, "resume_at": None, "join_s": None})
+        self._events.append(Event.of(t, EventKind.MISSED_SAMPLES, missed=missed, outcome="brake_and_resume",
+                                     trajectory=j, during=during, cut_at=cut))
+        self._target = j
+        self._candidates = None
+        self._new_segment = True
         self._phase = self.BRAKE
         return False
 
@@ -276,26 +278,100 @@ class ExcitationPlayer:
                 return i
         return len(self.trajectories)
 
-    def _covered(self, rec: LogRecorder, j: int) -> float:
-        if rec.count < 2:
-            return 0.0
-        return float((rec.t[rec.count - 1] - rec.t[0]) / self.trajectories[j].duration)
+    def _furthest(self, j: int) -> float:
+        """[s] the latest time of trajectory j (its own) recorded so far."""
+        return max((end for _, end in self.segments[j]), default=0.0)
 
-    def _begin_return(self, t: float) -> None:
-        """At rest after braking: ruckig's time-optimal rest-to-rest move to the target
-        trajectory's start, within the excitation's speed and acceleration fractions of the
-        joint limits (jerk: acceleration / ``RETURN_JERK_TIME``)."""
-        if self._target >= len(self.trajectories):
-            self.done = True  # the last trajectory was kept: nothing left to play
-            return
-        traj = self.trajectories[self._target]
+    def coverage(self, j: int) -> float:
+        """Fraction of trajectory j's duration that its segments cover (their union)."""
+        covered, reach = 0.0, 0.0
+        for a, b in sorted(self.segments[j]):
+            a = max(a, reach)
+            if b > a:
+                covered += b - a
+                reach = b
+        return covered / self.trajectories[j].duration
+
+    def _limits(self, traj: FourierExcitation):
+        """The join's (velocity, acceleration, jerk) limits: the excitation's own fractions of
+        the joint limits, jerk = acceleration / ``RETURN_JERK_TIME``."""
         cfg = traj.config
         a = cfg.acceleration_fraction * np.asarray(self.model.qdd_max)
-        # every trajectory starts at rest at its centre
-        self._return = rest_to_rest(self.command.q_ref, traj.center, cfg.speed_fraction * np.asarray(self.model.qd_max),
-                                    a, a / RETURN_JERK_TIME)
-        self._return_t0 = t
-        self._phase = self.RETURN
+        return cfg.speed_fraction * np.asarray(self.model.qd_max), a, a / RETURN_JERK_TIME
+
+    def join_times(self, resume_at: float) -> list[float]:
+        """[s] the times a join is tried at, in order: ``resume_at``, then every
+        ``RESUME_STEP`` earlier, up to ``RESUME_SEARCH`` earlier (never before 0)."""
+        times = []
+        for back in np.arange(0.0, RESUME_SEARCH + 1e-9, RESUME_STEP):
+            times.append(max(resume_at - back, 0.0))
+            if times[-1] == 0.0:
+                break
+        return times
+
+    def try_join(self, q0: np.ndarray, j: int, at: float):
+        """At rest at ``q0``: ruckig's move joining trajectory j in motion at its own time
+        ``at`` [s] (rounded to its table's row), within the limits (:meth:`_limits`) and the
+        position limits; returns (move, time joined at [s]), or None if there is none."""
+        v, a, jerk = self._limits(self.trajectories[j])
+        times, Q, QD, QDD = self._tables[j]
+        k = min(int(round(at / self.dt)), len(times) - 1)  # a table row: what the player plays next
+        try:
+            move = rest_to_state(q0, Q[k], QD[k], QDD[k], v, a, jerk)
+        except LeadThroughError:
+            return None
+        q_lo, q_hi, qd_peak, qdd_peak = peaks(move)
+        if (np.all(q_lo >= self.model.q_min) and np.all(q_hi <= self.model.q_max)
+                and np.all(qd_peak <= v * (1 + 1e-6)) and np.all(qdd_peak <= a * (1 + 1e-6))):
+            return move, float(times[k])
+        return None
+
+    def plan_join(self, q0: np.ndarray, j: int, resume_at: float):
+        """The first join of :meth:`join_times` that :meth:`try_join` finds, or None."""
+        for at in self.join_times(resume_at):
+            planned = self.try_join(q0, j, at)
+            if planned is not None:
+                return planned
+        return None
+
+    def _begin_join(self, t: float) -> None:
+        """At rest after braking: join the target trajectory ``RESUME_BACK`` before the
+        furthest it got (one candidate time per cycle: a cycle stays short); should no join
+        within the limits exist, re-run it from its start (rest to rest, a fresh log), at most
+        ``MAX_RERUNS`` times per trajectory."""
+        j = self._target
+        if self._candidates is None:
+            self._candidates = self.join_times(max(self._furthest(j) - RESUME_BACK, 0.0))
+        q0 = self.command.q_ref.copy()
+        planned = self.try_join(q0, j, self._candidates.pop(0)) if self._candidates else None
+        if planned is None and self._candidates:
+            return  # the next candidate in the next cycle, at rest
+        self._candidates = None
+        info = self.resumes[-1]
+        self._settle = 0.0
+        if planned is None:
+            self._runs[j] += 1
+            rerun = {"t": float(t), "trajectory": j, "missed": info["missed"], "covered": self.coverage(j)}
+            if self._runs[j] > MAX_RERUNS:
+                self.stop_cause = (f"missed_samples: no join of trajectory {j} within its limits and "
+                                   f"{MAX_RERUNS} re-runs from its start done (MAX_RERUNS = {MAX_RERUNS})")
+                return
+            self.reruns.append(rerun)
+            self._events.append(Event.of(t, EventKind.MISSED_SAMPLES, missed=info["missed"],
+                                         outcome="brake_and_rerun", trajectory=j, rerun=self._runs[j],
+                                         covered=rerun["covered"]))
+            self.recorders[j].count = 0
+            self.segments[j].clear()
+            try:
+                planned = (rest_to_rest(q0, self.trajectories[j].center, *self._limits(self.trajectories[j])), 0.0)
+            except LeadThroughError as exc:  # step() never raises: brake and abandon
+                self.stop_cause = f"missed_samples: no return to trajectory {j}'s start ({exc})"
+                return
+            self._settle = SETTLE
+        self._join, self._resume_at = planned
+        info["resume_at"], info["join_s"] = self._resume_at, float(self._join.duration)
+        self._join_t0 = t
+        self._phase = self.JOIN
 
     def _play(self, m: Measurement) -> None:
         self._reference(m.t - self._t0)
@@ -303,25 +379,32 @@ class ExcitationPlayer:
             rec = self.recorders[self.part]
             if rec.count < len(rec.t):
                 rec.append(m.t, m.q, m.qd, m.tau)
+                local = m.t - self._t0 - self.starts[self.part]
+                spans = self.segments[self.part]
+                if self._new_segment or not spans:
+                    spans.append([local, local])
+                    self._new_segment = False
+                spans[-1][1] = local
+                self._segment_end = m.t
 
-    def _return_step(self, m: Measurement) -> None:
-        cmd, t, move = self.command, m.t, self._return
+    def _join_step(self, m: Measurement) -> None:
+        cmd, t, move = self.command, m.t, self._join
         self.part = -1
-        local = t + self.dt - self._return_t0  # the reference at the end of the step
-        q, qd, qdd = move.at_time(min(local, move.duration))
-        cmd.q_ref[:] = q
-        if local >= move.duration:
+        local = t + self.dt - self._join_t0  # the reference at the end of the step
+        end = move.duration + self._settle
+        if local < move.duration:
+            cmd.q_ref[:], cmd.qd_ref[:], cmd.u[:] = move.at_time(local)
+            return
+        if local < end:  # at rest at the trajectory's start before a re-run
+            cmd.q_ref[:] = move.at_time(move.duration)[0]
             cmd.qd_ref[:] = 0.0
             cmd.u[:] = 0.0
-            if t - self._return_t0 >= move.duration + SETTLE:  # settled: re-run from the start
-                self._t0 = t - self.starts[self._target]
-                self.recorders[self._target].count = 0
-                self._return_gaps = 0
-                self._phase = self.PLAY
-                self._play(m)
             return
-        cmd.qd_ref[:] = qd
-        cmd.u[:] = qdd
+        # joined: the schedule goes on from the target's resume time
+        self._t0 = self._join_t0 + end - (self.starts[self._target] + self._resume_at)
+        self._new_segment = True
+        self._phase = self.PLAY
+        self._play(m)
 
     def _reference(self, t: float) -> None:
         cmd, dt = self.command, self.dt
@@ -364,7 +447,8 @@ class ExcitationPlayer:
             self.done = True
 
     def logs(self) -> list[JointLog | None]:
-        """Each trajectory's log (its completed run, or the longest run kept); None if empty."""
+        """Each trajectory's log, all its segments in time order (the fit cuts it at the gaps
+        between them, at least ``SEGMENT_SEPARATION`` samples); None if empty."""
         return [rec.log() if rec.count >= 2 else None for rec in self.recorders]
 
 
@@ -422,8 +506,8 @@ def run_identification(scenario: Scenario, out: Path, *, excitation: RobotExcita
 
         observers.append(ProgressBar(int(player.total * rate) + 1, f"{scenario.name}: excitation"))
     loop = ControlLoop(robot, player, clock_for(robot), observers)
-    # no cycle budget: the player ends by itself (each trajectory runs at most 1 + MAX_RERUNS
-    # times, each braking and return is bounded)
+    # no cycle budget: the player ends by itself (at most MAX_RESUMES gaps, each braking and
+    # join is bounded, each trajectory runs at most 1 + MAX_RERUNS times)
     result = loop.run(None, should_stop=lambda: player.done)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -435,7 +519,8 @@ def run_identification(scenario: Scenario, out: Path, *, excitation: RobotExcita
     if result.status != "ok" or player.stop_cause is not None:
         why = result.error or player.stop_cause or result.status
         raise IdentificationAborted(f"the excitation stopped after {result.cycles} cycles: {why}; "
-                                    f"nothing was identified (logs kept in {out}; re-runs: {len(player.reruns)})")
+                                    f"nothing was identified (logs kept in {out}; resumes: {len(player.resumes)}, "
+                                    f"re-runs: {len(player.reruns)})")
     delay = 0.0
     if isinstance(robot, SimRobot):  # the plant logs the torque of the last plant step with its state
         delay = 0.5 / robot.plant.config.rate_hz
@@ -443,16 +528,21 @@ def run_identification(scenario: Scenario, out: Path, *, excitation: RobotExcita
     config = replace(config, filter=replace(config.filter, torque_delay=delay, max_gap=MAX_GAP + 5.0))
     run, variants = identify_from_logs(model, logs[0], logs[1], config, source="identification trajectory",
                                        validation_source="validation trajectory")
+    names = ("identification", "validation")
     source = {"kind": "robot", "driver": scenario.robot.driver, "scenario": scenario.name,
               "identification_log": str(out / "identification.csv"),
               "validation": str(out / "validation.csv") + " (another trajectory)",
               "identification_duration_s": trajectories[0].duration,
               "validation_duration_s": trajectories[1].duration, "rate_hz": rate,
               "missed_cycles": int(result.missed_cycles), "torque_delay_s": delay,
-              # gaps longer than MAX_GAP samples: the trajectory was braked and re-run from its start
-              "excitation_reruns": [dict(r, trajectory=("identification", "validation")[r["trajectory"]])
-                                    for r in player.reruns],
-              "excitation_kept_partial": [("identification", "validation")[j] for j in player.kept]}
+              # no join within the limits after a gap longer than MAX_GAP: re-run from the start
+              "excitation_reruns": [dict(r, trajectory=names[r["trajectory"]]) for r in player.reruns],
+              "excitation_kept_partial": [],  # every trajectory is covered, or nothing is identified
+              # gaps longer than MAX_GAP: braked, joined the trajectory RESUME_BACK before the cut
+              "excitation_resumes": [dict(r, trajectory=names[r["trajectory"]]) for r in player.resumes],
+              "excitation_segments": {names[j]: spans for j, spans in enumerate(player.segments)},
+              "excitation_coverage": {names[j]: player.coverage(j) for j in range(len(trajectories))},
+              "fit_segments": run.segments}
     report = build_report(model, run, "friction+inertia", source)
     report["payload"] = apparent_payload(model, run.results["friction+inertia"].model(model))
     report["wall_time_s"] = time.perf_counter() - start

@@ -6,10 +6,12 @@ see "Transition velocity" below, or one fixed eps = 0.01 rad/s with ``transition
 
 Pipeline, on a log of measured (t, q, qd, tau) (:class:`~leadthrough.estimation.datalog.JointLog`):
 
-1. :func:`preprocess`: resample to a uniform grid if needed; zero-phase Butterworth low-pass
-   (``scipy.signal.filtfilt``) of q, qd and tau alike; Savitzky-Golay smoothing of all three
-   and its derivative of qd for qdd (the same kernel, so the signals stay consistent); trim
-   the edges and decimate to ``fit_rate_hz``.
+1. :func:`preprocess`: cut the log at gaps the resampling cannot bridge (``max_gap``) into
+   continuous segments, each processed on its own: resample to a uniform grid if needed;
+   zero-phase Butterworth low-pass (``scipy.signal.filtfilt``) of q, qd and tau alike;
+   Savitzky-Golay smoothing of all three and its derivative of qd for qdd (the same kernel,
+   so the signals stay consistent); trim the edges and decimate to ``fit_rate_hz``; then
+   concatenate the segments (those too short to filter are dropped and listed).
 2. :func:`identify_friction` (the paper's method): per joint, non-negative least squares
    (``scipy.optimize.nnls``) of [Fv_i, Fs_i] on y_i = tau_i - (B qdd + C qd + G)_i with the
    nominal rigid-body model.
@@ -88,7 +90,8 @@ class FilterConfig:
         savgol_order: Savitzky-Golay polynomial order.
         trim: [s] cut from both ends after filtering (filter edge effects).
         fit_rate_hz: [Hz] rate the filtered data are decimated to for fitting.
-        max_gap: gaps in the time stamps longer than this many median periods are an error.
+        max_gap: gaps in the time stamps longer than this many median periods cut the log
+            into segments filtered on their own (shorter gaps are bridged by resampling).
         torque_delay: [s] how much the logged torque lags the logged q, qd (the torque is
             advanced by this much before fitting). A torque that is the command applied
             over the last period (the simulated plant) lags by half a period.
@@ -192,7 +195,9 @@ class IdentificationConfig:
 class FilteredData:
     """Filtered, decimated samples ready for fitting: t [s] (N,), q [rad], qd [rad/s],
     qdd [rad/s^2], tau [N m] (N, n); ``sat`` = the same filter applied to
-    sat(qd_raw / velocity_eps) (N, n), the static-friction regressor filtered like tau."""
+    sat(qd_raw / velocity_eps) (N, n), the static-friction regressor filtered like tau;
+    ``segments``: (first, last) t [s] of the filtered samples of each continuous segment kept,
+    ``dropped``: (first, last) raw t [s] of each segment too short to filter (see :func:`preprocess`)."""
 
     t: np.ndarray
     q: np.ndarray
@@ -203,6 +208,8 @@ class FilteredData:
     speed_floor: np.ndarray
     velocity_eps: float = DEFAULT_VELOCITY_EPS
     sat_of: Callable[[int, float], np.ndarray] | None = field(default=None, repr=False, compare=False)
+    segments: tuple[tuple[float, float], ...] = ()
+    dropped: tuple[tuple[float, float], ...] = ()
 
     def fit_mask(self, min_speed: float) -> np.ndarray:
         """(N, n) samples a joint's friction can be fitted on: |qd| >= min_speed throughout
@@ -253,6 +260,19 @@ def uniform(log: JointLog, max_gap: float = 5.0, source: str = "log") -> JointLo
     return JointLog(t, interp(log.q), interp(log.qd), interp(log.tau))
 
 
+class _TooShort(DataError):
+    """A continuous log too short to filter."""
+
+
+def split_at_gaps(log: JointLog, max_gap: float = 5.0) -> list[tuple[int, int]]:
+    """(start, stop) row ranges of the log's continuous segments: it is cut wherever two
+    consecutive stamps are more than ``max_gap`` median periods apart."""
+    steps = np.diff(log.t)
+    cuts = (np.flatnonzero(steps > max_gap * float(np.median(steps))) + 1).tolist()
+    bounds = [0, *cuts, len(log)]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
 def preprocess(log: JointLog, config: FilterConfig | None = None, source: str = "log",
                velocity_eps: float = DEFAULT_VELOCITY_EPS) -> FilteredData:
     """Zero-phase filtering, qdd by Savitzky-Golay differentiation, trimming, decimation.
@@ -261,8 +281,53 @@ def preprocess(log: JointLog, config: FilterConfig | None = None, source: str = 
     smooths that jump, so the regressor must be filtered the same way ("parallel
     filtering"): ``sat`` is the filtered sat(qd_raw / eps), not sat of the filtered qd.
     The other regressors are smooth in (q, qd, qdd) and are evaluated on filtered signals.
+
+    A log with gaps longer than ``config.max_gap`` median periods (a robot braked and
+    re-joined its trajectory; a host that stalled) is split there into continuous segments
+    (:func:`split_at_gaps`), each filtered, differentiated and trimmed on its own (no filter
+    runs across a cut) and the results concatenated; ``FilteredData.segments`` lists the
+    segments kept, ``.dropped`` those too short to filter. Raises DataError when none is
+    long enough.
     """
     cfg = config or FilterConfig()
+    spans = split_at_gaps(log, cfg.max_gap)
+    if len(spans) == 1:
+        return _preprocess_segment(log, cfg, source, velocity_eps)
+    parts, dropped, longest = [], [], 0
+    for a, b in spans:
+        longest = max(longest, b - a)
+        if b - a < 2:
+            dropped.append((float(log.t[a]), float(log.t[b - 1])))
+            continue
+        segment = log.slice(a, b)
+        try:
+            parts.append(_preprocess_segment(segment, cfg, f"{source} [{a + 1}, {b}]", velocity_eps))
+        except _TooShort:
+            dropped.append((float(log.t[a]), float(log.t[b - 1])))
+    if not parts:
+        dt = log.dt
+        raise DataError(f"{source}: {len(spans)} continuous segments (cut at gaps longer than {cfg.max_gap:g} "
+                        f"periods of {dt:.6g} s), the longest {longest} samples ({longest * dt:.3g} s): too few "
+                        f"to filter; need a segment of well over {2 * cfg.trim + cfg.savgol_window:.3g} s")
+    return _concatenate(parts, tuple(dropped))
+
+
+def _concatenate(parts: list[FilteredData], dropped: tuple) -> FilteredData:
+    """One FilteredData of the segments' (in time order); the static regressor for another eps
+    is each segment's, filtered on its own."""
+    def cat(name):
+        return np.concatenate([getattr(p, name) for p in parts])
+
+    def sat_of(joint: int, eps: float) -> np.ndarray:
+        return np.concatenate([p.static_column(joint, eps) for p in parts])
+
+    segments = tuple(s for p in parts for s in p.segments)
+    return FilteredData(cat("t"), cat("q"), cat("qd"), cat("qdd"), cat("tau"), cat("sat"), cat("speed_floor"),
+                        parts[0].velocity_eps, sat_of, segments, dropped)
+
+
+def _preprocess_segment(log: JointLog, cfg: FilterConfig, source: str, velocity_eps: float) -> FilteredData:
+    """:func:`preprocess` of one continuous log (gaps of at most ``cfg.max_gap`` periods)."""
     log = uniform(log, cfg.max_gap, source)
     dt = log.dt
     rate = 1.0 / dt
@@ -275,7 +340,7 @@ def preprocess(log: JointLog, config: FilterConfig | None = None, source: str = 
     b, a = signal.butter(cfg.order, cfg.cutoff_hz / (0.5 * rate))
     padlen = 3 * max(len(a), len(b))
     if len(log) <= max(2 * trim + window, padlen + 1) + 10:
-        raise DataError(f"{source}: {len(log)} samples ({len(log) * dt:.3g} s) are too few to "
+        raise _TooShort(f"{source}: {len(log)} samples ({len(log) * dt:.3g} s) are too few to "
                         f"filter; need well over {2 * cfg.trim + cfg.savgol_window:.3g} s of data")
 
     def smooth(x, deriv=0):
@@ -302,8 +367,9 @@ def preprocess(log: JointLog, config: FilterConfig | None = None, source: str = 
     def sat_of(joint: int, eps: float) -> np.ndarray:
         return smooth(np.clip(raw_qd[:, joint] / eps, -1.0, 1.0))[keep]
 
-    return FilteredData(log.t[keep].copy(), q[keep], qd[keep], qdd[keep], tau[keep], sat[keep],
-                        floor[keep], float(velocity_eps), sat_of)
+    t = log.t[keep].copy()
+    return FilteredData(t, q[keep], qd[keep], qdd[keep], tau[keep], sat[keep],
+                        floor[keep], float(velocity_eps), sat_of, ((float(t[0]), float(t[-1])),))
 
 
 # -- model evaluation -------------------------------------------------------------------------
