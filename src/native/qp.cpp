@@ -132,6 +132,7 @@ DaqpBackend::DaqpBackend(int n, int max_rows)
   settings.dual_tol = 1e-12;
   settings.zero_tol = 1e-11;
   settings.pivot_tol = 1e-8;
+  settings.sing_tol = 1e-14;
   settings.iter_limit = 1000;
   settings.cycle_tol = 10;
   settings.eps_prox = -1e-3;

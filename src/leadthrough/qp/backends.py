@@ -38,7 +38,8 @@ Tolerances (defaults; all overridable as settings):
   DAQP answer violates no row or bound by more than 1e-9 (absolute, in the units of the
   row; measured worst case on the tests ~3e-10). ``dual_tol = 1e-12`` (DAQP's default),
   ``iter_limit = 1000``, ``eps_prox = -1e-3``, ``eta_prox = 1e-12`` (semidefinite H, see
-  :class:`DaqpBackend`), ``eq_reduction = -1`` (off).
+  :class:`DaqpBackend`), ``eq_reduction = -1`` (off), ``sing_tol = 1e-14`` (DAQP's default
+  3.7e-11 called feasible motion QPs infeasible, see :class:`DaqpBackend`).
 * proxqp: ``eps_abs = 1e-9``, ``eps_rel = 0`` (ProxQP's primal and dual residual, infinity
   norm) and duality gap ``eps_duality_gap_abs = 1e-9``, ``max_iter = 1000``,
   ``feasibility_tol = 1e-8``.
@@ -245,6 +246,16 @@ class DaqpBackend(QPBackend):
     Scaling the objective (dividing by max H_ii) was tried and rejected: on the
     slack-relaxed QP it pushes the small curvatures below DAQP's singularity threshold and
     leaves objective errors of 1e-4.
+
+    Singular pivots: DAQP takes a working set whose LDL pivot falls below ``sing_tol`` as
+    linearly dependent. In the motion QP of a 6-joint arm the six equalities (26b) fix u for
+    every a, so an obstacle row is independent of them only through a's column, and on the
+    proximal H + eps I (eps = 1e-3 on u, 2 on a) its pivot is ~1e-12 when the axis moves the
+    row's point almost parallel to the obstacle (a forearm sliding along a box at the
+    clearance): at DAQP's default 3.7e-11 DAQP reported such problems INFEASIBLE, quadprog and
+    ProxQP solved them (violations 1e-14), and the relaxed QP took the tool off its axis
+    (campaign seed 10820 ur3: 49 relaxed cycles). 1e-14 is DAQP's own floor for it
+    (DAQP_BNB_MIN_SING_TOL); an answer it makes inaccurate fails the feasibility check.
     """
 
     name = "daqp"
@@ -254,6 +265,7 @@ class DaqpBackend(QPBackend):
         "dual_tol": (1e-12, _positive),
         "zero_tol": (1e-11, _positive),
         "pivot_tol": (1e-8, _positive),
+        "sing_tol": (1e-14, _positive),
         "iter_limit": (1000, _count),
         "cycle_tol": (10, _count),
         "eps_prox": (-1e-3, _real),
