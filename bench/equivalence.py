@@ -11,7 +11,8 @@ Per seed: whether the free-running replay agrees (else the first assertion that 
 first cycle and block beyond 1e-9, the first cycle u leaves its tolerance); whether the
 resynchronised one agrees at the flat tolerances (1e-9, u_tolerance) and at the conditioned
 ones (cycle_tolerance, assert_cycles_agree), its largest per-cycle differences, the cycles
-beyond the flat tolerances with the condition numbers there (cond_J, cond_held).
+beyond the flat tolerances with the condition numbers there (cond_J, cond_held), the relaxed
+cycles and the largest dqd_ref / relaxed_qd there (cycle_tolerance's relaxed-QP term).
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ def resynchronised(py, nat, dt: float) -> dict:
     dqd = _cycle_max(py[0]["motion.qd_ref"], nat[0]["motion.qd_ref"])
     others = dict(nat[0], **{k: py[0][k] for k in ("motion.u", "motion.q_ref", "motion.qd_ref")})
     first = first_difference(py[0], others, atol=T.TOL, rtol=T.TOL)
-    cond, held = py[0]["cond_J"], py[0]["cond_held"]
+    cond, held, relaxed = py[0]["cond_J"], py[0]["cond_held"], py[0]["relaxed_qd"]
     over = np.flatnonzero((du > T.u_tolerance(dt)) | (dqd > T.TOL) | (dq > T.TOL))
     # the kappa the tolerance uses: cycle_kappa, raised to the 1e-9 floor's where that is larger
     # (so the ratio below is 10 dqd / 1e-9 there, and <= CONDITIONING_SAFETY means within tolerance)
@@ -76,6 +77,10 @@ def resynchronised(py, nat, dt: float) -> dict:
             # dqd_ref / (eps kappa qd_max) where dqd_ref > 1e-10: the constant that cycle_tolerance
             # bounds by CONDITIONING_SAFETY
             "max_dqd_over_eps_kappa_qd_max": float((dqd / (T.EPS * kappa * float(py[0]["qd_max"])))[dqd > 1e-10].max(initial=0.0)),
+            # dqd_ref / relaxed_qd in the relaxed cycles (cycle_tolerance's band term, bounded by
+            # CONDITIONING_SAFETY too), and how many relaxed cycles there were
+            "max_dqd_over_relaxed_band": float((dqd / np.where(relaxed > 0, relaxed, np.inf)).max(initial=0.0)),
+            "relaxed_cycles": int((relaxed > 0).sum()),
             "max_du": float(du.max()), "max_dq_ref": float(dq.max()), "max_dqd_ref": float(dqd.max()),
             "worst_cycle": k, "cond_J_at_worst": float(cond[k]), "max_cond_J": float(cond.max()),
             "max_cond_held": float(held.max()),
@@ -117,11 +122,15 @@ def main(argv=None) -> None:
               f"resync at 1e-9 {'agree' if s['agree_1e-9'] else 'DIFFER'}, conditioned "
               f"{'agree' if s['agree_conditioned'] else 'DIFFER'} (max du {s['max_du']:.1e} at {s['worst_cycle']}, "
               f"max cond_held {s['max_cond_held']:.1e}, {s['count_over_tolerance']} cycles over 1e-9, "
-              f"dqd/(eps kappa qd_max) {s['max_dqd_over_eps_kappa_qd_max']:.2f})", flush=True)
+              f"dqd/(eps kappa qd_max) {s['max_dqd_over_eps_kappa_qd_max']:.2f}, "
+              f"{s.get('relaxed_cycles', 0)} relaxed cycles, dqd/relaxed band {s.get('max_dqd_over_relaxed_band', 0):.2f})",
+              flush=True)
         summary = {"runs": len(done), "free_agree": sum(r["free"]["agree"] for r in done),
                    "resync_agree_1e-9": sum(r["resync"]["agree_1e-9"] for r in done),
                    "resync_agree_conditioned": sum(r["resync"]["agree_conditioned"] for r in done),
                    "max_dqd_over_eps_kappa_qd_max": max(r["resync"]["max_dqd_over_eps_kappa_qd_max"] for r in done),
+                   "max_dqd_over_relaxed_band": max(r["resync"].get("max_dqd_over_relaxed_band", 0.0) for r in done),
+                   "relaxed_cycles": sum(r["resync"].get("relaxed_cycles", 0) for r in done),
                    "free_differ": [r["seed"] for r in done if not r["free"]["agree"]],
                    "seconds": seconds + round(time.time() - start)}
         args.out.write_text(json.dumps({"summary": summary, "runs": done}, indent=1))

@@ -326,7 +326,9 @@ def replay_lockstep(model, scenario, stream: dict, modes=("resync",), **kwargs):
     the Python one before every cycle. A (trace, statuses, events) per controller, Python
     first; its trace has the condition numbers of the cycle too: ``cond_J`` of the TCP
     Jacobian at the references, ``cond_held`` of the normal equations of the axis speed cap's
-    held motion (0: none solved); and ``qd_max``, the fastest joint speed of the references."""
+    held motion (0: none solved); where the relaxed QP ran, ``relaxed_slack`` [m/s^2] and
+    ``relaxed_qd`` [rad/s], the tolerances of :func:`relaxed_tolerance` on its slack and on
+    qd_ref (0 elsewhere); and ``qd_max``, the fastest joint speed of the references."""
     ctrls, tracers = [], []
     for backend in ("python",) + ("native",) * len(modes):
         tracers.append(BlockTracer(model.n))
@@ -335,8 +337,12 @@ def replay_lockstep(model, scenario, stream: dict, modes=("resync",), **kwargs):
         ctrls[-1].reset(initial_pose(scenario, model), t=float(stream["measurement.t"][0]))
     py = ctrls[0]
     out = [([], []) for _ in ctrls]
-    cond, cond_held = [], []
-    cap = py.motion.cap
+    cond, cond_held, relaxed_slack, relaxed_qd = [], [], [], []
+    cap, relaxed, dt = py.motion.cap, py.motion.relaxed, scenario.controller.dt
+    relaxed_solves = []  # this cycle's solves of the Python relaxed QP: (solution, its H)
+    solve = relaxed._solver.solve
+    relaxed._solver.solve = lambda qp, warm=None: relaxed_solves.append((solve(qp, warm), qp.H.copy())) \
+        or relaxed_solves[-1][0]
     m = Measurement.zeros(model.n)
     for k in range(len(stream["measurement.t"])):
         for ctrl, mode in zip(ctrls[1:], modes):
@@ -346,16 +352,58 @@ def replay_lockstep(model, scenario, stream: dict, modes=("resync",), **kwargs):
         cond.append(s[0] / s[-1] if s[-1] > 0.0 else np.inf)
         load_sample(m, stream, k)
         cap._has_held = False  # set again only if this cycle solves the held motion
+        relaxed_solves.clear()
         for ctrl, (statuses, events) in zip(ctrls, out):
             cmd = ctrl.step(m)
             ctrl.account_compute_time(m.t, float(stream["measurement.compute_time"][k]))
             statuses.append((cmd.status, cmd.motion_status, cmd.safety, cmd.state, cmd.axis, cmd.majority))
             events += [(e.t, str(e.kind), dict(e.info)) for e in ctrl.pop_events()]
         cond_held.append(np.linalg.cond(cap._normal) if cap._has_held else 0.0)
+        band, qd = relaxed_tolerance(relaxed, relaxed_solves, model.n, dt)
+        relaxed_slack.append(band)
+        relaxed_qd.append(qd)
     traces = [tr.arrays() for tr in tracers]
     traces[0]["cond_J"], traces[0]["cond_held"] = np.array(cond), np.array(cond_held)
+    traces[0]["relaxed_slack"], traces[0]["relaxed_qd"] = np.array(relaxed_slack), np.array(relaxed_qd)
     traces[0]["qd_max"] = np.max(py.motion.qd_max)  # [rad/s] the references' fastest joint
     return [(tr, s, e) for tr, (s, e) in zip(traces, out)]
+
+
+def relaxed_tolerance(relaxed, solves, n: int, dt: float) -> tuple[float, float]:
+    """(slack [m/s^2], qd_ref [rad/s]) tolerances of a cycle from its relaxed QP's ``solves``
+    ((solution, H) each; see cycle_tolerance): (0, 0) without one; where the second solve held
+    the slack in its band, (2 |band|, dt 2 |band| slack_gain); where it failed and the first
+    solve's answer was taken, (e, dt e) with e = eps cond(H_first) |x_first|_inf: the first
+    solve's Hessian, the tracking cost scaled by TRACKING_SHARE, has a condition of ~1e8, and a
+    backward-stable solve is exact to eps kappa in norm."""
+    if len(solves) < 2 or not solves[0][0].ok:
+        return 0.0, 0.0
+    (first, h_first), (second, _) = solves[:2]
+    if second.ok:
+        band = 2.0 * float(np.linalg.norm(relaxed._band))
+        return band, dt * band * slack_gain(relaxed.qp, second.x, n)
+    error = EPS * float(np.linalg.cond(h_first)) * float(np.abs(first.x).max())
+    return error, dt * error
+
+
+def slack_gain(qp, x: np.ndarray, n: int, active_tol: float = 1e-9) -> float:
+    """[rad/s^2 per m/s^2] how far the relaxed QP's solution u moves per unit change of its
+    slack s (motion/relaxed_qp.py, second solve; x = (u, a, s)): the sensitivity of the
+    solution's KKT system on (u, a) at its active set (the six rows (26b), where s enters as the
+    right side, and every row and bound within ``active_tol`` of a limit), 2-norm over s.
+    A joint at its acceleration bound and an obstacle row make it far larger than 1 / s_min(J)
+    (seed 1577, cycle 1094: 156 against 5)."""
+    m, k = qp.m, n + 1
+    Ax = qp.A[:m] @ x
+    rows = np.flatnonzero((np.abs(Ax - qp.lower[:m]) <= active_tol) | (np.abs(Ax - qp.upper[:m]) <= active_tol))
+    rows = np.union1d(np.arange(6), rows)
+    z = x[:k]
+    bounds = np.flatnonzero((np.abs(z - qp.x_lower[:k]) <= active_tol) | (np.abs(z - qp.x_upper[:k]) <= active_tol))
+    M = np.vstack([qp.A[rows, :k], np.eye(k)[bounds]])
+    kkt = np.block([[qp.H[:k, :k], M.T], [M, np.zeros((len(M), len(M)))]])
+    rhs = np.zeros((len(kkt), 6))
+    rhs[k + np.arange(6), np.arange(6)] = 1.0  # rows 0..5 come first in M: J u - Gamma a = rhs + s
+    return float(np.linalg.norm((np.linalg.pinv(kkt) @ rhs)[:n], 2))
 
 
 EPS = float(np.finfo(float).eps)
@@ -372,8 +420,17 @@ def cycle_tolerance(trace: dict) -> np.ndarray:
     with a = (sd_cap - sd) / dt, so qd_ref moves by |w| sd_cap eps kappa <= qd_max eps kappa
     (the cap keeps |w_i| sd_cap within the joints' speeds). The cap's history (w of the last
     moved cycle, not resynchronised) brings in the previous cycle's kappa. 1e-9 while
-    eps kappa qd_max is below it (kappa < ~2e5 for the Panda)."""
-    return np.maximum(TOL, CONDITIONING_SAFETY * EPS * cycle_kappa(trace) * float(trace["qd_max"]))
+    eps kappa qd_max is below it (kappa < ~2e5 for the Panda).
+
+    A cycle whose motion QP needed the slack (the relaxed QP, motion/relaxed_qp.py) is exact
+    only to its band: the second solve holds each slack s_i within band_i = SLACK_TOLERANCE +
+    1e-6 |s_i| of the first solve's, so the two back ends' slacks may differ by 2 |band|, and
+    (26b), J u = rhs + Gamma a + s, passes that on to u by the solution's sensitivity at its
+    active set (:func:`slack_gain`): qd_ref by ``relaxed_qd`` = dt 2 |band| slack_gain, with
+    the same safety factor. Where the second solve failed, the first solve's answer is exact to
+    its conditioning (:func:`relaxed_tolerance`)."""
+    return np.maximum(TOL, CONDITIONING_SAFETY * np.maximum(EPS * cycle_kappa(trace) * float(trace["qd_max"]),
+                                                            trace["relaxed_qd"]))
 
 
 def cycle_kappa(trace: dict) -> np.ndarray:
@@ -386,14 +443,18 @@ def cycle_kappa(trace: dict) -> np.ndarray:
 def assert_cycles_agree(py, nat, dt: float) -> None:
     """A resynchronised replay's (trace, statuses, events) against the Python one's: the same
     statuses and events, qd_ref, sigma_dot and u within :func:`cycle_tolerance` (u: / dt) of
-    each cycle, every other field within 1e-9."""
+    each cycle, the relaxed QP's slack within ``relaxed_slack`` (:func:`relaxed_tolerance`, the
+    same safety factor), every other field within 1e-9."""
     tol = cycle_tolerance(py[0])
-    for key, scale in (("motion.u", 1.0 / dt), ("motion.qd_ref", 1.0), ("admittance.sigma_dot", 1.0)):
+    slack_tol = np.maximum(TOL, CONDITIONING_SAFETY * py[0]["relaxed_slack"])
+    for key, scale in (("motion.u", 1.0 / dt), ("motion.qd_ref", 1.0), ("admittance.sigma_dot", 1.0),
+                       ("motion.slack", slack_tol / tol)):
         d = np.abs(nat[0][key] - py[0][key]).reshape(len(tol), -1).max(axis=1)
         bad = np.flatnonzero(~(d <= scale * tol))
-        assert not bad.size, (f"{key} at cycle {bad[0]}: {d[bad[0]]:.3g} > {scale * tol[bad[0]]:.3g} "
+        assert not bad.size, (f"{key} at cycle {bad[0]}: {d[bad[0]]:.3g} > {(scale * tol)[bad[0]]:.3g} "
                               f"(cond_J {py[0]['cond_J'][bad[0]]:.3g}, cond_held {py[0]['cond_held'][bad[0]]:.3g})")
-    others = dict(nat[0], **{k: py[0][k] for k in ("motion.u", "motion.qd_ref", "admittance.sigma_dot")})
+    others = dict(nat[0], **{k: py[0][k] for k in ("motion.u", "motion.qd_ref", "admittance.sigma_dot",
+                                                   "motion.slack")})
     assert_results_agree(py, (others,) + tuple(nat[1:]), dt)
 
 
@@ -423,6 +484,31 @@ def test_resynchronised_cycles_agree(seed, duration, geometry):
     dqd = np.abs(nat[0]["motion.qd_ref"] - py[0]["motion.qd_ref"]).max(axis=1)
     over = (du > u_tolerance(dt)) | (dqd > TOL)
     assert over.any() and (cycle_kappa(py[0])[over] > 1e6).all()
+
+
+def test_relaxed_cycles_agree_within_the_relaxed_qps_band():
+    """Campaign seed 1577 (docs/decisions.md, "The relaxed QP's tolerance"), cut after the push
+    with its only relaxed cycles (1093-1096, Translate X past a box, joint 3 at its acceleration
+    bound):
+    resynchronised, the native cycle agrees within cycle_tolerance, and only thanks to its
+    relaxed term: u leaves the conditioning term (10 eps kappa qd_max / dt) in a relaxed cycle
+    (the slack band, 2 |band| = 2.4e-8 m/s^2, passed on to u by slack_gain ~156)."""
+    from leadthrough.apps.campaign import random_scenario
+    data = random_scenario(1577)
+    duration = 4.9  # [s] after the third push (3.975-4.83 s), whose end is not moved
+    data["duration"] = duration
+    data["operator"] = [dict(s, to=min(s["to"], duration)) for s in data["operator"] if s["from"] < duration]
+    scenario = scenario_from_dict(data)
+    session, stream = record_stream(scenario)
+    py, nat = replay_lockstep(session.model, scenario, stream, ("resync",), friction="nominal")
+    dt = scenario.controller.dt
+    assert_cycles_agree(py, nat, dt)
+    relaxed = np.flatnonzero(py[0]["relaxed_qd"] > 0.0)
+    assert relaxed.size >= 2
+    du = np.abs(nat[0]["motion.u"] - py[0]["motion.u"]).max(axis=1)
+    conditioning = np.maximum(TOL, CONDITIONING_SAFETY * EPS * cycle_kappa(py[0]) * float(py[0]["qd_max"])) / dt
+    beyond = np.flatnonzero(du > conditioning)
+    assert beyond.size and np.isin(beyond, relaxed).all(), (beyond, relaxed)
 
 
 # -- no allocation, same errors -------------------------------------------------------------
