@@ -458,17 +458,9 @@ def assert_cycles_agree(py, nat, dt: float) -> None:
     assert_results_agree(py, (others,) + tuple(nat[1:]), dt)
 
 
-# 1576 was chosen on capsules (the default then); on the convex geometry (now the default) its
-# arm takes another path and every resynchronised cycle stays within the flat tolerances, so it
-# is pinned to capsules to keep testing the ill-conditioned stretch; 1516 still has one on convex
-@pytest.mark.parametrize("seed,duration,geometry", [(1516, 3.6, None), (1576, 4.8, "capsules")])
-def test_resynchronised_cycles_agree(seed, duration, geometry):
-    """Two campaign runs whose free-running replays leave 1e-9 (docs/decisions.md, "Where the
-    tolerance does not hold"), cut after their ill-conditioned stretch: resynchronised before
-    every cycle, the native cycle agrees with the Python one within cycle_tolerance, and the
-    flat tolerances (1e-9 on qd_ref, 1e-9 / dt on u) fail only where the cap's condition
-    number exceeds 1e6 (and do fail there: the seeds still test what they were chosen for).
-    ``geometry``: the link geometry (None: the default, convex)."""
+def resynchronised_campaign_run(seed: int, duration: float, geometry: str | None = None):
+    """Campaign run ``seed`` cut to ``duration`` [s] (its pushes too), recorded, replayed
+    resynchronised (replay_lockstep) and checked with assert_cycles_agree: (py, nat, dt)."""
     from leadthrough.apps.campaign import random_scenario
     data = random_scenario(seed)
     if geometry is not None:
@@ -480,6 +472,21 @@ def test_resynchronised_cycles_agree(seed, duration, geometry):
     py, nat = replay_lockstep(session.model, scenario, stream, ("resync",), friction="nominal")
     dt = scenario.controller.dt
     assert_cycles_agree(py, nat, dt)
+    return py, nat, dt
+
+
+# 1576 was chosen on capsules (the default then); on the convex geometry (now the default) its
+# arm takes another path and every resynchronised cycle stays within the flat tolerances, so it
+# is pinned to capsules to keep testing the ill-conditioned stretch; 1516 still has one on convex
+@pytest.mark.parametrize("seed,duration,geometry", [(1516, 3.6, None), (1576, 4.8, "capsules")])
+def test_resynchronised_cycles_agree(seed, duration, geometry):
+    """Two campaign runs whose free-running replays leave 1e-9 (docs/decisions.md, "Where the
+    tolerance does not hold"), cut after their ill-conditioned stretch: resynchronised before
+    every cycle, the native cycle agrees with the Python one within cycle_tolerance, and the
+    flat tolerances (1e-9 on qd_ref, 1e-9 / dt on u) fail only where the cap's condition
+    number exceeds 1e6 (and do fail there: the seeds still test what they were chosen for).
+    ``geometry``: the link geometry (None: the default, convex)."""
+    py, nat, dt = resynchronised_campaign_run(seed, duration, geometry)
     du = np.abs(nat[0]["motion.u"] - py[0]["motion.u"]).max(axis=1)
     dqd = np.abs(nat[0]["motion.qd_ref"] - py[0]["motion.qd_ref"]).max(axis=1)
     over = (du > u_tolerance(dt)) | (dqd > TOL)
@@ -493,16 +500,7 @@ def test_relaxed_cycles_agree_within_the_relaxed_qps_band():
     resynchronised, the native cycle agrees within cycle_tolerance, and only thanks to its
     relaxed term: u leaves the conditioning term (10 eps kappa qd_max / dt) in a relaxed cycle
     (the slack band, 2 |band| = 2.4e-8 m/s^2, passed on to u by slack_gain ~156)."""
-    from leadthrough.apps.campaign import random_scenario
-    data = random_scenario(1577)
-    duration = 4.9  # [s] after the third push (3.975-4.83 s), whose end is not moved
-    data["duration"] = duration
-    data["operator"] = [dict(s, to=min(s["to"], duration)) for s in data["operator"] if s["from"] < duration]
-    scenario = scenario_from_dict(data)
-    session, stream = record_stream(scenario)
-    py, nat = replay_lockstep(session.model, scenario, stream, ("resync",), friction="nominal")
-    dt = scenario.controller.dt
-    assert_cycles_agree(py, nat, dt)
+    py, nat, dt = resynchronised_campaign_run(1577, 4.9)  # [s] after the third push (3.975-4.83 s)
     relaxed = np.flatnonzero(py[0]["relaxed_qd"] > 0.0)
     assert relaxed.size >= 2
     du = np.abs(nat[0]["motion.u"] - py[0]["motion.u"]).max(axis=1)
