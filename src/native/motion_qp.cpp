@@ -116,6 +116,10 @@ const QPSolution& MotionQP::solve() {
       solver_.solve(qp, nullptr, sol_);
     }
   }
+  if (!sol_.ok() && !std::isnan(cap_target_)) {
+    release_cap();
+    solver_.solve(qp, nullptr, sol_);
+  }
   if (sol_.ok()) {
     std::swap(sol_, warm_);
     has_warm_ = true;
@@ -123,6 +127,16 @@ const QPSolution& MotionQP::solve() {
   }
   has_warm_ = false;
   return sol_;
+}
+
+void MotionQP::release_cap() {
+  // _release_cap: a within its bounds without the cap, pulled to the cap's bound
+  const int nv = n + 1;
+  qp.x_lower()[n] = a_lower_;
+  qp.x_upper()[n] = a_upper_;
+  const double weight = 2.0 * kCapReleaseWeight * config.weight_velocity;
+  qp.H[(std::size_t)n * nv + n] += weight;
+  qp.g[n] -= weight * cap_target_;
 }
 
 void MotionQP::speed_norm_rows(const double* twist) {
@@ -154,6 +168,7 @@ void MotionQP::task_cost_and_bounds(const TaskTargetView& task, bool has_task, c
   const int nv = n + 1;
   double& h = qp.H[(std::size_t)n * nv + n];
   const double c = 2.0 * kRegularization / dt;
+  cap_target_ = std::numeric_limits<double>::quiet_NaN();
   if (!has_task) {
     h = 1.0;
     qp.g[n] = 0.0;
@@ -176,11 +191,17 @@ void MotionQP::task_cost_and_bounds(const TaskTargetView& task, bool has_task, c
   if (lo > hi) lo = hi = task.sigma_dot > 0 ? -a_max : a_max;  // faster than the limit already: brake
   // the joints' cap is a "should": at most half the deceleration, never infeasible on its own
   const double soft = kCapDecelerationShare * a_max;
-  hi = py_min(hi, py_max((cap - task.sigma_dot) / dt, -soft));
-  lo = py_max(lo, py_min((-cap - task.sigma_dot) / dt, soft));
-  if (lo > hi) lo = hi = 0.5 * (lo + hi);
-  qp.x_lower()[n] = lo;
-  qp.x_upper()[n] = hi;
+  a_lower_ = lo;
+  a_upper_ = hi;
+  double capped_hi = py_min(hi, py_max((cap - task.sigma_dot) / dt, -soft));
+  double capped_lo = py_max(lo, py_min((-cap - task.sigma_dot) / dt, soft));
+  if (capped_lo > capped_hi) capped_lo = capped_hi = 0.5 * (capped_lo + capped_hi);
+  if (capped_lo > lo)  // the cap's bound, for release_cap
+    cap_target_ = capped_hi == hi ? capped_lo : 0.5 * (capped_lo + capped_hi);
+  else if (capped_hi < hi)
+    cap_target_ = capped_hi;
+  qp.x_lower()[n] = capped_lo;
+  qp.x_upper()[n] = capped_hi;
 }
 
 }  // namespace leadthrough

@@ -13,6 +13,7 @@ constexpr double kRegularization = 1e-6;
 constexpr double kSpeedMargin = 1e-3;
 constexpr int kTaskRows = 14;
 constexpr double kCapDecelerationShare = 0.5;
+constexpr double kCapReleaseWeight = 10.0;  // x Qv
 // relaxed_qp.py
 constexpr double kTrackingShare = 1e-8;
 constexpr double kSlackTolerance = 1e-9;
@@ -66,7 +67,10 @@ class MotionQP {
  private:
   void speed_norm_rows(const double* twist);
   void task_cost_and_bounds(const TaskTargetView& task, bool has_task, const double* qd, double cap);
+  void release_cap();
   double twist_limit_[6];
+  // a's bounds this cycle without the cap; the cap's bound, nan if it did not narrow them
+  double a_lower_ = 0.0, a_upper_ = 0.0, cap_target_ = 0.0;
   double pred_[6];
   const double* torque_q_ = nullptr;
   int torque_start_ = -1;  // the effort rows' first row this cycle (-1: none)

@@ -48,6 +48,8 @@ REGULARIZATION = 1e-6  # eps on |u + qd/dt|^2 = |qd_{k+1}|^2/dt^2 in the dt^2-no
 SPEED_MARGIN = 1e-3  # the linearised speed rows aim this fraction below the limits
 TASK_ROWS = 14  # 6 CLIK equalities, 6 twist components, 2 speed norms
 CAP_DECELERATION_SHARE = 0.5  # of the task acceleration limit the joints' cap may demand
+# [x Qv] the weight pulling a to the cap's bound when the cap is released (see MotionQP.solve)
+CAP_RELEASE_WEIGHT = 10.0
 
 
 class MotionQP:
@@ -81,6 +83,10 @@ class MotionQP:
         self._tmp6 = np.zeros(6)
         self._pred = np.zeros(6)
         self._direction = np.zeros(3)
+        # [m/s^2 or rad/s^2] a's bounds this cycle without the cap; the cap's bound, nan if it
+        # did not narrow them
+        self._a_lower = self._a_upper = 0.0
+        self._cap_target = math.nan
 
     def reset_warm_start(self) -> None:
         self._warm = None
@@ -164,7 +170,26 @@ class MotionQP:
                 sol = self._solver.solve(qp, None)
                 if self._recorder is not None:
                     self._recorder.record(qp, sol, tag="motion", cycle=cycle)
+        if not sol.ok and not math.isnan(self._cap_target):
+            sol = self._release_cap(cycle)
         self._warm = sol if sol.ok else None
+        return sol
+
+    def _release_cap(self, cycle: int) -> QPSolution:
+        """The axis speed cap is a "should" too: when (26) is infeasible with the deceleration
+        it asks for (a joint at its acceleration bound cannot give it), solve again with a
+        within its bounds without the cap, pulled to the cap's bound by CAP_RELEASE_WEIGHT Qv
+        (a - bound)^2, so the axis slows as much as the joints allow instead of the tool
+        leaving its axis (the relaxed QP, which also starts from this problem)."""
+        qp, n = self.qp, self.n
+        qp.x_lower[n] = self._a_lower
+        qp.x_upper[n] = self._a_upper
+        weight = 2.0 * CAP_RELEASE_WEIGHT * self.qv_weight
+        qp.H[n, n] += weight
+        qp.g[n] -= weight * self._cap_target
+        sol = self._solver.solve(qp, None)
+        if self._recorder is not None:
+            self._recorder.record(qp, sol, tag="motion", cycle=cycle)
         return sol
 
     def _speed_norm_rows(self, A: np.ndarray, qp: QP, twist: np.ndarray) -> None:
@@ -188,6 +213,7 @@ class MotionQP:
     def _task_cost_and_bounds(self, qp: QP, task: TaskTarget, has_task: bool, qd: np.ndarray,
                               cap: float) -> None:
         n, dt = self.n, self.dt
+        self._cap_target = math.nan
         if not has_task:
             qp.H[n, n] = 1.0
             qp.g[n] = 0.0
@@ -211,9 +237,14 @@ class MotionQP:
         # the joints' cap is a "should": it may ask for at most half the deceleration, so it
         # never makes the QP infeasible on its own
         soft = CAP_DECELERATION_SHARE * a_max
-        hi = min(hi, max((cap - task.sigma_dot) / dt, -soft))
-        lo = max(lo, min((-cap - task.sigma_dot) / dt, soft))
-        if lo > hi:
-            lo = hi = 0.5 * (lo + hi)
-        qp.x_lower[n] = lo
-        qp.x_upper[n] = hi
+        self._a_lower, self._a_upper = lo, hi
+        capped_hi = min(hi, max((cap - task.sigma_dot) / dt, -soft))
+        capped_lo = max(lo, min((-cap - task.sigma_dot) / dt, soft))
+        if capped_lo > capped_hi:
+            capped_lo = capped_hi = 0.5 * (capped_lo + capped_hi)
+        if capped_lo > lo:  # the cap's bound, for _release_cap
+            self._cap_target = capped_lo if capped_hi == hi else 0.5 * (capped_lo + capped_hi)
+        elif capped_hi < hi:
+            self._cap_target = capped_hi
+        qp.x_lower[n] = capped_lo
+        qp.x_upper[n] = capped_hi
