@@ -8,7 +8,9 @@ import pytest
 from leadthrough.guidance import RotationAdmittance, TranslationAdmittance
 from leadthrough.motion import MotionConfig, MotionStage, MotionStatus, SafetyConfig, TaskTarget
 from leadthrough.motion.braking_qp import BrakingQP
+from leadthrough.motion.motion_qp import MotionQP
 from leadthrough.motion.obstacles import BoxObstacle
+from leadthrough.motion.stage import MOTION_ROW_DEPTH, MOTION_ROW_TOLERANCE
 from leadthrough.motion.task import AxisTask
 
 DT = 0.004
@@ -259,3 +261,36 @@ def test_a_blocked_axis_stops_along_itself_and_a_push_along_the_face_slides(pand
         # it is not"): the forearm capsule locks the arm near joints 1 and 3 aligned, and when
         # the cap's held motion lets go, that motion cannot stop in one step
         assert relaxed <= 15
+
+
+@pytest.mark.parametrize("backend", ["python", "native"])
+@pytest.mark.parametrize("short", [2e-6, 8e-6])
+def test_a_row_the_equalities_fix_may_use_the_motion_row_tolerance(panda, backend, short):
+    """Moving along x, a row whose value (26b) fixes (its normal along y, orthogonal to the
+    axis) and whose limit falls ``short`` [m] below that value, as a first-order prediction
+    error leaves it: with its point at the band's edge (depth 0) (26) is solved within
+    MOTION_ROW_TOLERANCE, the tool on its axis; MOTION_ROW_DEPTH deep, with no tolerance left,
+    it is not (the relaxed QP)."""
+    far = BoxObstacle(center=[5.0, 5.0, 5.0], size=[0.1, 0.1, 0.1])  # capacity for rows, none near
+    loop = KinematicLoop(panda, panda.home, backend=backend, obstacles=(far,))
+    loop.start(0, rotational=False)
+    for _ in range(30):
+        loop.step(15.0)
+    kin, f, stage = loop.kin, loop.adm.filter, loop.stage
+    loop.task.fill(kin, loop.target, f.sigma, f.sigma_dot, f.sigma, f.sigma_dot)
+    lo, hi = stage.bounds.update(loop.ref.q, loop.ref.qd)
+    probe = MotionQP(panda.n, DT, stage.config)  # (26b)'s J_next and right side, as the stage builds them
+    probe.build(kin, loop.ref.qd, lo, hi, loop.target, None, None, np.inf)
+    lateral = np.zeros(6)
+    lateral[1] = 1.0
+    scale = 1e-3  # [m s^2/rad] a row's dt T_s scale
+    A = (scale * lateral @ probe.J_next)[None, :]
+    fixed = scale * float(lateral @ probe.rhs)  # [m] the row's value wherever (26b) holds
+    b = np.array([fixed - short])
+    for depth, solved in ((0.0, True), (MOTION_ROW_DEPTH, False)):
+        result = stage.solve(lo, hi, loop.target, A, b, -1, None, np.array([depth]))
+        assert (result.status is MotionStatus.OPTIMAL) is solved, (depth, result.status)
+        if solved:
+            u, a = result.u, result.task_acceleration
+            assert float(A[0] @ u) <= b[0] + MOTION_ROW_TOLERANCE + 1e-12
+            assert np.abs(probe.J_next @ u - loop.target.gamma * a - probe.rhs)[1:].max() <= 1e-8

@@ -387,12 +387,16 @@ def relaxed_tolerance(relaxed, solves, n: int, dt: float) -> tuple[float, float]
 
 
 def slack_gain(qp, x: np.ndarray, n: int, active_tol: float = 1e-9) -> float:
-    """[rad/s^2 per m/s^2] how far the relaxed QP's solution u moves per unit change of its
-    slack s (motion/relaxed_qp.py, second solve; x = (u, a, s)): the sensitivity of the
-    solution's KKT system on (u, a) at its active set (the six rows (26b), where s enters as the
-    right side, and every row and bound within ``active_tol`` of a limit), 2-norm over s.
-    A joint at its acceleration bound and an obstacle row make it far larger than 1 / s_min(J)
-    (seed 1577, cycle 1094: 156 against 5)."""
+    """[rad/s^2 per m/s^2] the 2-norm of :func:`slack_sensitivity`: how far the relaxed QP's
+    u moves per unit change of its slack (seed 1577, cycle 1094: 156, against 1 / s_min(J) = 5;
+    a joint at its acceleration bound and an obstacle row make it far larger)."""
+    return float(np.linalg.norm(slack_sensitivity(qp, x, n, active_tol), 2))
+
+
+def slack_sensitivity(qp, x: np.ndarray, n: int, active_tol: float = 1e-9) -> np.ndarray:
+    """(n, 6) du/ds of the relaxed QP's second solve (motion/relaxed_qp.py; x = (u, a, s)):
+    the solution's KKT system on (u, a) at its active set (the six rows (26b), where s enters
+    as the right side, and every row and bound within ``active_tol`` of a limit)."""
     m, k = qp.m, n + 1
     Ax = qp.A[:m] @ x
     rows = np.flatnonzero((np.abs(Ax - qp.lower[:m]) <= active_tol) | (np.abs(Ax - qp.upper[:m]) <= active_tol))
@@ -403,7 +407,7 @@ def slack_gain(qp, x: np.ndarray, n: int, active_tol: float = 1e-9) -> float:
     kkt = np.block([[qp.H[:k, :k], M.T], [M, np.zeros((len(M), len(M)))]])
     rhs = np.zeros((len(kkt), 6))
     rhs[k + np.arange(6), np.arange(6)] = 1.0  # rows 0..5 come first in M: J u - Gamma a = rhs + s
-    return float(np.linalg.norm((np.linalg.pinv(kkt) @ rhs)[:n], 2))
+    return (np.linalg.pinv(kkt) @ rhs)[:n]
 
 
 EPS = float(np.finfo(float).eps)
@@ -493,16 +497,55 @@ def test_resynchronised_cycles_agree(seed, duration, geometry):
     assert over.any() and (cycle_kappa(py[0])[over] > 1e6).all()
 
 
-def test_relaxed_cycles_agree_within_the_relaxed_qps_band():
-    """Campaign seed 1577 (docs/decisions.md, "The relaxed QP's tolerance"), cut after the push
-    with its only relaxed cycles (1093-1096, Translate X past a box, joint 3 at its acceleration
-    bound): resynchronised, the native cycle agrees within cycle_tolerance, whose relaxed term
-    (the slack band passed on to u by slack_gain) applies in those cycles. Before the axis speed
-    cap was released (motion_qp.py ``_release_cap``) u differed there by 1.1e-6 rad/s^2, beyond
-    the conditioning term alone; now by far less."""
-    py, nat, dt = resynchronised_campaign_run(1577, 4.9)  # [s] after the third push (3.975-4.83 s)
-    relaxed = np.flatnonzero(py[0]["relaxed_qd"] > 0.0)
-    assert relaxed.size >= 2 and np.all(py[0]["relaxed_slack"][relaxed] > 0.0)
+@pytest.mark.parametrize("robot", ["panda", "ur5", "kinova"])
+def test_slack_gain_is_the_finite_difference_sensitivity_of_the_relaxed_answer(robot):
+    """cycle_tolerance's relaxed term rests on slack_gain, the sensitivity of the relaxed QP's
+    second solve (u) to the slack it holds: holding the slack at its value + or - eps along
+    each of its six directions (where that is feasible: the slack is the least the limits
+    allow) and solving again gives the same columns (within 1e-3 of the largest entry).
+    The problem: moving along x, a row whose value (26b) fixes (normal along y) 1 mm short of
+    it, so (26) needs a slack."""
+    from leadthrough.apps.campaign.draw import model_for
+    from leadthrough.motion.kinematics import ReferenceKinematics
+    from leadthrough.motion.motion_qp import MotionQP
+    from leadthrough.motion.relaxed_qp import RelaxedMotionQP
+    from leadthrough.motion.task_target import TaskTarget
+    from leadthrough.motion import MotionConfig
+    from leadthrough.qp import make_backend
+    model = model_for(robot)
+    n, dt = model.n, 0.004
+    kin = ReferenceKinematics(model)
+    kin.update(np.asarray(model.home, dtype=float), np.zeros(n))
+    gamma = np.eye(6)[0]
+    task = TaskTarget(gamma=gamma, sigma_dot=0.05, sigma_dot_ref=0.06)
+    motion = MotionQP(n, dt, MotionConfig(), max_obstacle_rows=1)
+    probe = motion.build(kin, np.zeros(n), -np.asarray(model.qdd_max), np.asarray(model.qdd_max), task, None, None,
+                         np.inf)
+    row = (1e-3 * np.eye(6)[1] @ motion.J_next)[None, :]
+    fixed = 1e-3 * float(np.eye(6)[1] @ motion.rhs)
+    strict = motion.build(kin, np.zeros(n), probe.x_lower[:n].copy(), probe.x_upper[:n].copy(), task, row,
+                          np.array([fixed - 1e-3]), np.inf)
+    assert not make_backend("daqp").solve(strict).ok
+    relaxed = RelaxedMotionQP(n, strict.max_rows, "daqp")
+    second = relaxed.solve(strict)
+    assert second.ok and relaxed.slack(second) > 1e-3
+    sensitivity = slack_sensitivity(relaxed.qp, second.x, n)
+    qp, eps, solver = relaxed.qp, 1e-7, make_backend("daqp")
+    slack = second.x[n + 1:].copy()
+    checked = 0
+    for i in range(6):
+        for sign in (1.0, -1.0):  # the slack held at its value + sign eps e_i, where feasible
+            qp.x_lower[n + 1:] = slack - 1e-11
+            qp.x_upper[n + 1:] = slack + 1e-11
+            qp.x_lower[n + 1 + i] += sign * eps
+            qp.x_upper[n + 1 + i] += sign * eps
+            shifted = solver.solve(qp, second)
+            if shifted.ok:
+                column = (shifted.x[:n] - second.x[:n]) / (sign * eps)
+                np.testing.assert_allclose(column, sensitivity[:, i], atol=1e-3 * np.abs(sensitivity).max())
+                checked += 1
+                break
+    assert checked >= 3
 
 
 # -- no allocation, same errors -------------------------------------------------------------

@@ -20,7 +20,8 @@ bool has_axis(const TaskTargetView& t) {  // TaskTarget.has_axis: gamma.any() (n
 
 MotionStage::MotionStage(const StageBlocks& b, double a_max, double alpha_max)
     : blocks(b), n(b.references->n), task_acceleration(a_max), task_angular_acceleration(alpha_max), result(n),
-      redundancy_b_(b.safety ? (std::size_t)b.safety->max_rows : 0, 0.0) {
+      redundancy_b_(b.safety ? (std::size_t)b.safety->max_rows : 0, 0.0),
+      motion_b_(b.safety ? (std::size_t)b.safety->max_rows : 0, 0.0) {
   result.min_distance = std::numeric_limits<double>::infinity();
 }
 
@@ -57,6 +58,25 @@ const MotionResult& MotionStage::step(const TaskTargetView& target) {
   return result;
 }
 
+bool MotionStage::tolerant_rows(const double* b, const double* depth, int m_obs) {
+  if (depth == nullptr || b == nullptr || m_obs <= 0) return false;
+  double* motion = motion_b_.data();
+  double* red = redundancy_b_.data();
+  for (int r = 0; r < m_obs; ++r) {
+    double t = 1.0 - depth[r] / kMotionRowDepth;
+    if (t < 0.0) t = 0.0;
+    if (t > 1.0) t = 1.0;
+    t *= kMotionRowTolerance;
+    double v = kRedundancyRowTolerance - depth[r];
+    if (v < 0.0) v = 0.0;
+    if (v > kRedundancyRowTolerance) v = kRedundancyRowTolerance;
+    if (v < t) v = t;  // np.maximum (depth nan: both nan)
+    motion[r] = t + b[r];
+    red[r] = v + b[r];
+  }
+  return true;
+}
+
 const MotionResult& MotionStage::solve(const double* u_lower, const double* u_upper, const TaskTargetView& target,
                                        const double* obstacle_A, const double* obstacle_b, int m_obs,
                                        const double* room, const double* depth) {
@@ -72,7 +92,9 @@ const MotionResult& MotionStage::solve(const double* u_lower, const double* u_up
   }
   MotionQP& qp = *blocks.qp;
   const KinematicsView kv{kin.J.data(), kin.Jdot.data(), kin.jdot_qd.data(), kin.twist.data()};
-  const QP& strict = qp.build(kv, refs.qd.data(), u_lower, u_upper, target, obstacle_A, obstacle_b, m_obs, cap);
+  const bool tolerant = tolerant_rows(obstacle_b, depth, m_obs);
+  const double* motion_b = tolerant ? motion_b_.data() : obstacle_b;
+  const QP& strict = qp.build(kv, refs.qd.data(), u_lower, u_upper, target, obstacle_A, motion_b, m_obs, cap);
   const QPSolution& sol = qp.solve();
   result.motion_time = sol.solve_time;
   result.slack = 0.0;
@@ -101,18 +123,7 @@ const MotionResult& MotionStage::solve(const double* u_lower, const double* u_up
     }
   }
   if (blocks.redundancy != nullptr) {
-    const double* red_b = obstacle_b;
-    if (depth != nullptr && obstacle_b != nullptr && m_obs > 0) {
-      // the row tolerance of (27): b + clip(tolerance - depth, 0, tolerance) (nan kept)
-      double* rb = redundancy_b_.data();
-      for (int r = 0; r < m_obs; ++r) {
-        double v = kRedundancyRowTolerance - depth[r];
-        if (v < 0.0) v = 0.0;
-        if (v > kRedundancyRowTolerance) v = kRedundancyRowTolerance;
-        rb[r] = v + obstacle_b[r];
-      }
-      red_b = rb;
-    }
+    const double* red_b = tolerant ? redundancy_b_.data() : obstacle_b;
     const QPSolution& rsol = blocks.redundancy->solve(qp.J_next.data(), refs.q.data(), refs.qd.data(), u, u_lower,
                                                       u_upper, obstacle_A, red_b, m_obs);
     result.redundancy_time = rsol.solve_time;

@@ -24,6 +24,8 @@ namespace leadthrough {
 
 // stage.py: REDUNDANCY_ROW_TOLERANCE [m], relaxed_qp.py: NUMERICAL_SLACK [m/s^2, rad/s^2]
 constexpr double kRedundancyRowTolerance = 2e-5;
+constexpr double kMotionRowTolerance = 1e-5;
+constexpr double kMotionRowDepth = 1e-4;
 constexpr double kNumericalSlack = 1e-4;
 
 // MotionStatus of stage.py (higher is worse)
@@ -86,7 +88,10 @@ class MotionStage {
   TaskBuffer target;  // the adapter's target (NativeTaskTarget)
 
  private:
-  std::vector<double> redundancy_b_;  // (max_rows) [m]
+  // _tolerant_rows: the rows' right sides for (26) and (27) in motion_b_, redundancy_b_ (nan kept);
+  // false (use b itself for both) without rows or depths
+  bool tolerant_rows(const double* b, const double* depth, int m_obs);
+  std::vector<double> redundancy_b_, motion_b_;  // (max_rows) [m]
 };
 
 }  // namespace leadthrough

@@ -38,8 +38,18 @@ _perf = time.perf_counter
 # (its rows' right sides are raised by max(0, tolerance - depth)): holding a row exactly can
 # take a null-space motion far larger than anything it buys (a wrist face at the clearance
 # with joints 1 and 3 nearly aligned: they spun up to their velocity limits to avoid an
-# approach of 25 um/s); the point never goes deeper than this, and the motion QP's rows stay hard.
+# approach of 25 um/s); the point never goes deeper than this.
 REDUNDANCY_ROW_TOLERANCE = 2e-5
+# [m] the same for the motion QP (26), smaller (so (27) stays feasible at (26)'s answer): a row
+# at its limit whose value the equalities (26b) fix (its normal orthogonal to the axis) can be
+# infeasible by the first-order prediction's error, 0.3-9.5 um in the campaigns, and the relaxed
+# QP then took the tool off its axis for it (docs/decisions.md, "The motion QP's row tolerance").
+# It fades out over MOTION_ROW_DEPTH of depth (tolerance (1 - depth / MOTION_ROW_DEPTH)): a point
+# sliding along a face settles where the tolerance left covers that error, ~0.1 mm at most,
+# against a margin of dt ACTIVATION_SPEED (4 mm at 250 Hz). (27)'s tolerance is kept at least
+# (26)'s, so (27) stays feasible at (26)'s answer.
+MOTION_ROW_TOLERANCE = 1e-5
+MOTION_ROW_DEPTH = 1e-4
 
 
 class MotionStatus(enum.IntEnum):
@@ -144,6 +154,7 @@ class MotionStage:
         self.references = References(n, dt)
         self.result = MotionResult(u=np.zeros(n))
         self._redundancy_b = np.zeros(max_rows)
+        self._motion_b = np.zeros(max_rows)
         self._no_rows = (None, None)
         self._native = None  # the one-call stage (native_stage.py)
         self.torque_rows = None  # the effort rows (use_effort_limits)
@@ -241,6 +252,26 @@ class MotionStage:
         timing[3] = _perf() - t2
         return result
 
+    def _tolerant_rows(self, b: np.ndarray | None, depth: np.ndarray | None):
+        """[m] the rows' right sides for (26) and for (27): b + MOTION_ROW_TOLERANCE clip(1 -
+        depth / MOTION_ROW_DEPTH, 0, 1), and b + the larger of that tolerance and clip(
+        REDUNDANCY_ROW_TOLERANCE - depth, 0, REDUNDANCY_ROW_TOLERANCE); b itself for both
+        without depths."""
+        if depth is None or b is None or not b.shape[0]:
+            return b, b
+        m = b.shape[0]
+        motion, red = self._motion_b[:m], self._redundancy_b[:m]
+        np.divide(depth, MOTION_ROW_DEPTH, out=motion)
+        np.subtract(1.0, motion, out=motion)
+        np.clip(motion, 0.0, 1.0, out=motion)
+        motion *= MOTION_ROW_TOLERANCE
+        np.subtract(REDUNDANCY_ROW_TOLERANCE, depth, out=red)
+        np.clip(red, 0.0, REDUNDANCY_ROW_TOLERANCE, out=red)
+        np.maximum(red, motion, out=red)
+        motion += b
+        red += b
+        return motion, red
+
     def solve(self, u_lower: np.ndarray, u_upper: np.ndarray, target: TaskTarget,
               obstacle_A: np.ndarray | None, obstacle_b: np.ndarray | None, cycle: int = -1,
               obstacle_room: np.ndarray | None = None, obstacle_depth: np.ndarray | None = None) -> MotionResult:
@@ -258,7 +289,8 @@ class MotionStage:
                                   obstacle_A if obstacle_room is not None else None, obstacle_room)
         else:
             cap = np.inf
-        qp = self.qp.build(kin, refs.qd, u_lower, u_upper, target, obstacle_A, obstacle_b, cap)
+        motion_b, red_b = self._tolerant_rows(obstacle_b, obstacle_depth)
+        qp = self.qp.build(kin, refs.qd, u_lower, u_upper, target, obstacle_A, motion_b, cap)
         sol = self.qp.solve(cycle)
         result.motion_time = sol.solve_time
         result.slack = 0.0
@@ -284,12 +316,6 @@ class MotionStage:
                 result.redundancy_time = 0.0
                 return result
         if self.redundancy is not None:
-            red_b = obstacle_b
-            if obstacle_depth is not None and obstacle_b is not None and obstacle_b.shape[0]:
-                red_b = self._redundancy_b[:obstacle_b.shape[0]]
-                np.subtract(REDUNDANCY_ROW_TOLERANCE, obstacle_depth, out=red_b)
-                np.clip(red_b, 0.0, REDUNDANCY_ROW_TOLERANCE, out=red_b)
-                red_b += obstacle_b
             rsol = self.redundancy.solve(self.qp.J_next, refs.q, refs.qd, result.u, u_lower, u_upper,
                                          obstacle_A, red_b, cycle)
             result.redundancy_time = rsol.solve_time
