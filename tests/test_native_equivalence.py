@@ -411,7 +411,7 @@ def slack_sensitivity(qp, x: np.ndarray, n: int, active_tol: float = 1e-9) -> np
 
 
 EPS = float(np.finfo(float).eps)
-CONDITIONING_SAFETY = 10.0  # measured worst case 2.5 (campaign seed 1610), see cycle_tolerance
+CONDITIONING_SAFETY = 10.0  # measured worst case 5.0 (campaign seed 1577, 2026-12-25), see cycle_tolerance
 
 
 def cycle_tolerance(trace: dict) -> np.ndarray:
