@@ -287,9 +287,21 @@ def test_dragging_the_handle_along_x_moves_the_tcp_along_x(page, app):
         # TCP stops and starts every centimetre, and beside the box the redundancy turns joints
         # 1 and 3 against each other until the observer is damped (s_min 0.029 at x = 0.56 m),
         # where no new axis is taken
-        page.mouse.move(*(start + DRAG_PIXELS * step), steps=8)
+        end = start + DRAG_PIXELS * step
+        page.mouse.move(*end, steps=8)
         wait_until(lambda: app.grabbed, "the handle to be grabbed")
-        loop_state(app, 2, "the loop in Translate X")
+        for _ in range(int(WAIT / 2.0)):
+            try:
+                loop_state(app, 2, "the loop in Translate X", timeout=2.0)
+                break
+            except AssertionError:
+                # a loaded page can leave its last drag updates unsent (the fresh-clone run of
+                # 2026-12-25: the handle 9 mm out instead of 8 cm, 2.6 N, no axis taken for
+                # 7 s): a pixel back and forth makes it send the handle's position again
+                page.mouse.move(*(end - step), steps=1)
+                page.mouse.move(*end, steps=1)
+        else:
+            loop_state(app, 2, "the loop in Translate X", timeout=2.0)
         wait_until(lambda: was_shown(page, "#2 Translate X"), "the page to show #2 Translate X")
         moved = wait_until(lambda: (s := app.loop.read()).tcp_position[0] > p0[0] + 0.03 and s,
                            "the TCP to move 3 cm along +x")
