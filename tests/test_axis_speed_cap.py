@@ -52,6 +52,31 @@ def test_a_row_no_axis_speed_can_hold_caps_the_axis_at_its_share_of_the_binding_
                                                                                        rel=1e-8)
 
 
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_a_near_row_is_held_once_the_axis_speed_makes_it_bind(backend):
+    """Campaign seed 40240 (TIAGo arm): a row whose room fell below ROW_ROOM while it still
+    bound along w above the axis's speed was held as c w = 0 at once; the held motion left
+    out the wrist joint that the motion QP was still turning towards its limit (2.4 -> 0.36
+    rad per m of axis), the cap rose from 0.14 to 0.21 m/s, and (26c) later demanded the
+    wrist's full braking: 10 relaxed cycles, the tool 0.57 mm off its axis. Three joints, w =
+    (0.5, 0.5, 0), the row c = (e, e, c3) with room 1 mm binding along w at room / (c w) =
+    0.1 m/s: below that speed the row is not held (the cap is its binding speed along w);
+    above it the null space holds it with joint 3 (w_3 = -e / c3 = -0.25), and the cap is the
+    held motion's, the velocity share 2.5 rad/s over |w_1| = 0.5."""
+    cls = _cap_class(backend)
+    room, e, c3 = 0.001, 0.01, 0.04
+    J = np.zeros((6, 3))
+    J[0, :2] = 1.0
+    A = np.ascontiguousarray(DT * np.array([[e, e, c3]]))
+    caps = []
+    for speed in (0.05, 0.15):
+        cap = cls([-1e3] * 3, [1e3] * 3, [5.0] * 3, [50.0] * 3, DT)
+        task = TaskTarget(gamma=np.array([1.0, 0, 0, 0, 0, 0]), sigma_dot=speed, sigma_dot_ref=speed)
+        caps.append(cap.update(J, np.zeros(3), task, 1.25, A, np.array([room])))
+    assert caps[0] == pytest.approx(room / e, rel=1e-9)  # (J J^T + 1e-10 I)^-1: w to 5e-11
+    assert caps[1] == pytest.approx(AXIS_SPEED_SHARE * 5.0 / 0.5, rel=1e-6)
+
+
 @settings(max_examples=300, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), room=st.floats(ROW_ROOM, 0.05), along=st.floats(0.0, 1.0),
        spread=st.sampled_from([1e-3, 1e-2, 0.1, 1.0]), direction=st.sampled_from([-1.0, 1.0]))

@@ -53,7 +53,8 @@ double AxisSpeedCap::update(const double* J_, const double* q, const double* gam
   if (rows_A != nullptr && rows > 0) {
     // near obstacles: either w at the speed the blocking rows' dampers allow, or the motion
     // that keeps those rows at its own joint cap, whichever is faster
-    const double row_cap = constrained_motion(J, gamma, w_, rows, rows_A, rows_room, direction < 0.0 ? -1.0 : 1.0);
+    const double row_cap = constrained_motion(J, gamma, w_, rows, rows_A, rows_room, direction < 0.0 ? -1.0 : 1.0,
+                                              std::fabs(sigma_dot));
     if (row_cap < limit) {
       const double held_cap = has_held_ ? joint_cap(w_held_, q, direction, deceleration) : 0.0;
       if (held_cap > row_cap) {
@@ -179,26 +180,36 @@ double AxisSpeedCap::row_holds(const Eigen::Map<const RowMat6X>& J, const Eigen:
 
 double AxisSpeedCap::constrained_motion(const Eigen::Map<const RowMat6X>& J, const Eigen::Matrix<double, 6, 1>& gamma,
                                         const Eigen::VectorXd& w, int rows, const double* rows_A,
-                                        const double* rows_room, double sign) {
+                                        const double* rows_room, double sign, double speed) {
   has_held_ = false;
   const double w_norm = std::sqrt(w.squaredNorm());
-  double row_cap = INF;
-  int hits = 0;
-  normal_.noalias() = J.transpose() * J;
-  for (int r = 0; r < rows; ++r) {
-    if (!(rows_room[r] < ROW_ROOM)) continue;   // only the rows with almost no room
+  // a near row (almost no room) that w approaches: its binding speed room dt / (A w) along w
+  // (qd = w sd, the row (A / dt) qd <= room), or -1 for any other row
+  auto binding = [&](int r) {
+    if (!(rows_room[r] < ROW_ROOM)) return -1.0;
     const Eigen::Map<const Eigen::VectorXd> a(rows_A + static_cast<std::ptrdiff_t>(r) * n, n);
     const double approach = a.dot(w) * sign;
     const double scale = std::sqrt(a.squaredNorm()) + 1e-300;
-    if (!(approach > 1e-9 * scale * w_norm)) continue;
-    // row: (A / dt) qd <= room, qd = w sd  ->  sd <= room dt / (A w)
-    row_cap = np_min(row_cap, rows_room[r] / approach);
-    c_ = a / scale;   // unit row: c w = 0 to hold
-    normal_.noalias() += c_ * c_.transpose();
+    if (!(approach > 1e-9 * scale * w_norm)) return -1.0;
+    return rows_room[r] / approach;
+  };
+  double row_cap = INF;
+  int hits = 0, held_rows = 0;
+  normal_.noalias() = J.transpose() * J;
+  for (int r = 0; r < rows; ++r) {
+    const double b = binding(r);
+    if (b < 0.0) continue;
+    row_cap = np_min(row_cap, b);
     ++hits;
+    if (!(b * dt <= speed)) continue;   // held: the rows the axis's current speed makes bind
+    const Eigen::Map<const Eigen::VectorXd> a(rows_A + static_cast<std::ptrdiff_t>(r) * n, n);
+    c_ = a / (std::sqrt(a.squaredNorm()) + 1e-300);   // unit row: c w = 0 to hold
+    normal_.noalias() += c_ * c_.transpose();
+    ++held_rows;
   }
   if (hits == 0) return INF;
   row_cap *= dt;
+  if (held_rows == 0) return row_cap;
   normal_.diagonal().array() += ROW_DAMPING;
   rhs_.noalias() = J.transpose() * gamma;
   llt_.compute(normal_);
@@ -208,12 +219,10 @@ double AxisSpeedCap::constrained_motion(const Eigen::Map<const RowMat6X>& J, con
     residual_ -= gamma;
     double held = 0.0;   // |C x|^2, streamed over the same rows
     for (int r = 0; r < rows; ++r) {
-      if (!(rows_room[r] < ROW_ROOM)) continue;
+      const double b = binding(r);
+      if (b < 0.0 || !(b * dt <= speed)) continue;
       const Eigen::Map<const Eigen::VectorXd> a(rows_A + static_cast<std::ptrdiff_t>(r) * n, n);
-      const double approach = a.dot(w) * sign;
-      const double scale = std::sqrt(a.squaredNorm()) + 1e-300;
-      if (!(approach > 1e-9 * scale * w_norm)) continue;
-      const double cx = a.dot(x_) / scale;
+      const double cx = a.dot(x_) / (std::sqrt(a.squaredNorm()) + 1e-300);
       held += cx * cx;
     }
     if (std::sqrt(residual_.squaredNorm()) + std::sqrt(held) < ROW_CONFLICT) {

@@ -37,7 +37,7 @@ class AxisSpeedCap {
                    double deceleration, int rows, const double* rows_A, const double* rows_room, double limit);
   double constrained_motion(const Eigen::Map<const RowMat6X>& J, const Eigen::Matrix<double, 6, 1>& gamma,
                             const Eigen::VectorXd& w, int rows, const double* rows_A, const double* rows_room,
-                            double sign);
+                            double sign, double speed);
   Eigen::VectorXd qd_share_, qdd_share_, step_margin_, w_, last_w_, dw_, absw_, cap_, room_, decel_, rhs_, x_, w_held_, c_, k_row_, h_row_;
   Eigen::Matrix<double, 6, 6> JJt_;
   Eigen::Matrix<double, 6, 1> x6_, residual_, ja6_;

@@ -44,7 +44,11 @@ class AxisSpeedCap:
     left of the arm may be close to a singularity of its own (joints 1 and 3 aligned), where
     following the axis takes joint speeds far above J^+ Gamma's: the null space "whirls" until
     the joints reach their limits. So w is the smallest joint motion with J w = Gamma and those
-    rows kept, ``w = argmin |[J; C] w - [Gamma; 0]|^2 + eps |w|^2``; if the rows and the axis
+    rows kept, ``w = argmin |[J; C] w - [Gamma; 0]|^2 + eps |w|^2``. A row is kept once the
+    axis's current speed reaches its binding speed along J^+ Gamma (room dt / (A w), 0 for a row
+    with no room): below it the motion QP leaves the row slack and moves the joints as before,
+    and holding it already took out of w a wrist joint the QP was still turning towards its
+    limit (campaign seed 40240, TIAGo arm). If the rows and the axis
     cannot both hold (the obstacle blocks the axis), the cap is the speed at which those rows'
     dampers would stop the axis motion itself (room / (c_i w) per row), so that the axis slows
     down along itself before the rows bind.
@@ -125,7 +129,7 @@ class AxisSpeedCap:
             # near obstacles: either w at the speed the blocking rows' dampers allow, or the
             # motion that keeps those rows at its own joint cap, whichever is faster
             row_cap = self._constrained_motion(J, task.gamma, w, rows_A, rows_room,
-                                               -1.0 if direction < 0.0 else 1.0)
+                                               -1.0 if direction < 0.0 else 1.0, abs(task.sigma_dot))
             if row_cap < limit:
                 held = self._w_held
                 held_cap = self._joint_cap(held, q, direction, deceleration) if self._has_held else 0.0
@@ -304,10 +308,11 @@ class AxisSpeedCap:
             cap = min(cap, bound)
         return cap
 
-    def _constrained_motion(self, J, gamma, w, rows_A, rows_room, sign: float) -> float:
+    def _constrained_motion(self, J, gamma, w, rows_A, rows_room, sign: float, speed: float) -> float:
         """For the near obstacle rows that w (J^+ Gamma) would violate: the axis speed their
         dampers allow along w (inf if none), and into ``_w_held`` the smallest joint motion
-        that keeps them (``_has_held`` False if there is none)."""
+        that keeps those of them that bind at the axis speed ``speed`` [m/s or rad/s]
+        (``_has_held`` False if there is none)."""
         self._has_held = False
         near = rows_room < ROW_ROOM
         if not near.any():
@@ -320,8 +325,13 @@ class AxisSpeedCap:
         if not hit.any():
             return math.inf
         # row: (A / dt) qd <= room, qd = w sd  ->  sd <= room dt / (A w)
-        row_cap = float(np.min(rows_room[near][hit] / approach[hit])) * self.dt
-        C = A[hit] / scale[hit, None]  # unit rows: c_i w = 0 to hold
+        binding = rows_room[near][hit] / approach[hit]
+        row_cap = float(np.min(binding)) * self.dt
+        binding *= self.dt
+        bind = binding <= speed
+        if not bind.any():
+            return row_cap
+        C = (A[hit] / scale[hit, None])[bind]  # unit rows: c_i w = 0 to hold
         N = self._normal
         np.dot(J.T, J, out=N)
         N += C.T @ C
