@@ -463,7 +463,7 @@ def assert_cycles_agree(py, nat, dt: float) -> None:
 
 
 def resynchronised_campaign_run(seed: int, duration: float, geometry: str | None = None):
-    """Campaign run ``seed`` cut to ``duration`` [s] (its pushes too), recorded, replayed
+    """Campaign run ``seed`` cut to ``duration`` [s] (its pushes and faults too), recorded, replayed
     resynchronised (replay_lockstep) and checked with assert_cycles_agree: (py, nat, dt)."""
     from leadthrough.apps.campaign import random_scenario
     data = random_scenario(seed)
@@ -471,6 +471,7 @@ def resynchronised_campaign_run(seed: int, duration: float, geometry: str | None
         data["controller"]["link_geometry"] = geometry
     data["duration"] = duration
     data["operator"] = [dict(s, to=min(s["to"], duration)) for s in data["operator"] if s["from"] < duration]
+    data["faults"] = [f for f in data.get("faults", []) if f["at"] < duration]
     scenario = scenario_from_dict(data)
     session, stream = record_stream(scenario)
     py, nat = replay_lockstep(session.model, scenario, stream, ("resync",), friction="nominal")
@@ -479,10 +480,11 @@ def resynchronised_campaign_run(seed: int, duration: float, geometry: str | None
     return py, nat, dt
 
 
-# 1576 was chosen on capsules (the default then); on the convex geometry (now the default) its
-# arm takes another path and every resynchronised cycle stays within the flat tolerances, so it
-# is pinned to capsules to keep testing the ill-conditioned stretch; 1516 still has one on convex
-@pytest.mark.parametrize("seed,duration,geometry", [(1516, 3.6, None), (1576, 4.8, "capsules")])
+# 1576 was chosen on capsules (the default then) and is pinned to them to keep testing its
+# ill-conditioned stretch there; 1680 has one on convex (cond_J 6.3e3 at cycle 1062; 1516, which
+# had one, stays within the flat tolerances since the axis speed cap holds a near row only once
+# it binds, bench/equivalence.json)
+@pytest.mark.parametrize("seed,duration,geometry", [(1680, 4.3, None), (1576, 4.8, "capsules")])
 def test_resynchronised_cycles_agree(seed, duration, geometry):
     """Two campaign runs whose free-running replays leave 1e-9 (docs/decisions.md, "Where the
     tolerance does not hold"), cut after their ill-conditioned stretch: resynchronised before
