@@ -80,6 +80,10 @@ def truth_figures(rec: dict, session: int) -> dict:
     return out
 
 
+# Real time on a shared 2-core VM: vCPU stalls cost deadlines (20-28 of 1125 in failing runs,
+# 2026-12-25) and, with many, the first push's axis. Three reruns: a regression fails all four
+# (docs/decisions.md, "Reruns of the real-time end-to-end tests").
+@pytest.mark.flaky(reruns=3)
 @pytest.mark.timeout(1200)
 def test_identify_then_guide_on_franky_sim(tmp_path):
     pushes = [(2, a, b, force, (0.0, 0.0, 0.0)) for a, b, force, _ in SEGMENTS]
