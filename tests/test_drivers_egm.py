@@ -92,9 +92,9 @@ orientation = false
 
 # Real time on a shared 2-core VM: a stall of the emulated robot's or the driver's vCPU (6-16 ms
 # between messages, measured) bends the guided path by 0.1-0.8 mm and costs deadlines, while a
-# run without one gives 20 um off the axis every time (12 runs, 2026-12-25). Three reruns: a
-# regression fails all four (docs/decisions.md, "Reruns of the real-time end-to-end tests").
-@pytest.mark.flaky(reruns=3)
+# run without one gives 20 um off the axis every time (12 runs, 2026-12-25). Five reruns (6 s
+# each): a regression fails all six (docs/decisions.md, "Reruns of the real-time end-to-end tests").
+@pytest.mark.flaky(reruns=5)
 @pytest.mark.timeout(90)
 def test_guided_motion_through_egm(tmp_path, capsys):
     port = free_udp_port()
