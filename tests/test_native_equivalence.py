@@ -411,7 +411,7 @@ def slack_sensitivity(qp, x: np.ndarray, n: int, active_tol: float = 1e-9) -> np
 
 
 EPS = float(np.finfo(float).eps)
-CONDITIONING_SAFETY = 10.0  # measured worst case 5.0 (campaign seed 1577, 2026-12-25), see cycle_tolerance
+CONDITIONING_SAFETY = 10.0  # measured worst case 5.0 (seed 1577), 4.89 since the cap's held rows; see cycle_tolerance
 
 
 def cycle_tolerance(trace: dict) -> np.ndarray:
@@ -486,8 +486,9 @@ def resynchronised_campaign_run(seed: int, duration: float, geometry: str | None
 # it binds, bench/equivalence.json)
 @pytest.mark.parametrize("seed,duration,geometry", [(1680, 4.3, None), (1576, 4.8, "capsules")])
 def test_resynchronised_cycles_agree(seed, duration, geometry):
-    """Two campaign runs whose free-running replays leave 1e-9 (docs/decisions.md, "Where the
-    tolerance does not hold"), cut after their ill-conditioned stretch: resynchronised before
+    """Two campaign runs with an ill-conditioned stretch (docs/decisions.md, "Where the tolerance
+    does not hold"; 1576's free-running replay leaves 1e-9, 1680's stays within it), cut after
+    that stretch: resynchronised before
     every cycle, the native cycle agrees with the Python one within cycle_tolerance, and the
     flat tolerances (1e-9 on qd_ref, 1e-9 / dt on u) fail only where the cap's condition
     number exceeds 1e6 (and do fail there: the seeds still test what they were chosen for).
