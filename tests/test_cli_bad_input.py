@@ -246,6 +246,12 @@ ROBOT_FILE_CASES = {
 }
 for name, (text, pattern) in ROBOT_FILE_CASES.items():
     run_case(f"robot-file-{name}", pattern, robot={"model": "arm.toml"}, files={"arm.toml": text})
+# a valid arm of 3 joints: it loads, and the controller refuses it (the tool's pose has 6 coordinates)
+TOO_FEW_JOINTS = (r"robot 'arm' has 3 joints \(j1, j2, j3\): lead-through moves the tool along one Cartesian axis "
+                  r"while it holds the other five coordinates of its pose, which needs at least 6 joints$")
+run_case("robot-file-too-few-joints", TOO_FEW_JOINTS, robot={"model": "arm.toml"}, files={"arm.toml": robot_file()})
+case("campaign-robot-too-few-joints", ["campaign", "--robot", "{tmp}/arm.toml", "--runs", "1", "--out", "{tmp}/c"],
+     TOO_FEW_JOINTS, {"arm.toml": robot_file()})
 
 # [plant]
 for key, value, pattern in [

@@ -34,6 +34,33 @@ def test_a_six_joint_arm_is_guided_too(ur5):
     assert seg["selected_axis"] == "y" and seg["travel"] > 0.05 and seg["off_axis_max"] < 1e-4
 
 
+@pytest.mark.parametrize("locked, joints", [
+    (["panda_joint7"], None),                                   # 6 joints: accepted
+    (["panda_joint6", "panda_joint7"], "panda_joint1, panda_joint2, panda_joint3, panda_joint4, panda_joint5"),
+    (["panda_joint2", "panda_joint4", "panda_joint6", "panda_joint7"], "panda_joint1, panda_joint3, panda_joint5"),
+])
+@pytest.mark.parametrize("backend", ["python", "native"])
+def test_an_arm_of_fewer_than_six_joints_is_refused_naming_them(panda, locked, joints, backend):
+    """The tool moves along one axis while the other five coordinates of its pose are held (eq.
+    26): with n < 6 joints the 6 x n Jacobian cannot, so the controller refuses the arm."""
+    from leadthrough.errors import RobotModelError
+    from leadthrough.io.robot_files import robot_from_urdf
+
+    fingers = ["panda_finger_joint1", "panda_finger_joint2"]
+    arm = robot_from_urdf(panda.urdf_path, tcp=panda.tcp_frame, locked_joints=fingers + locked, name="arm")
+    cfg = ControllerConfig(backend=backend)
+    if joints is None:
+        assert arm.n == 6
+        LeadThroughController(arm, cfg).reset(arm.home)
+        return
+    n = joints.count(",") + 1
+    with pytest.raises(RobotModelError) as info:
+        LeadThroughController(arm, cfg)
+    assert str(info.value) == (f"robot 'arm' has {n} joints ({joints}): lead-through moves the tool along one "
+                               "Cartesian axis while it holds the other five coordinates of its pose, which needs "
+                               "at least 6 joints")
+
+
 def test_events_record_each_transition_with_its_cause(panda):
     m = run_scenario(push_scenario(), model=panda).metrics
     states = [(e["from"], e["to"], e["cause"]) for e in m["events"] if e["kind"] == "state"]

@@ -61,6 +61,8 @@ from .supervisor import Outcome, Supervisor
 _perf = time.perf_counter
 # the rest-posture pull is full from this many times the rest speeds up (0 at rest, see _pull_scale)
 PULL_RAMP = 10.0
+# the tool's pose has six coordinates: one moves along the axis, the other five are held
+MIN_JOINTS = 6
 _AXIS_STATES = (State.TRANSLATE_X, State.TRANSLATE_Y, State.TRANSLATE_Z,
                 State.ROTATE_X, State.ROTATE_Y, State.ROTATE_Z)
 
@@ -91,6 +93,18 @@ def _cycle_state(core_name: str, from_core=None, to_core=None):
 _MOTIONS = (None, "translation", "rotation")  # controller.cpp AxisMotion, by value
 
 
+def check_lead_through_arm(model: RobotModel) -> None:
+    """Raise RobotModelError unless ``model`` has the MIN_JOINTS joints lead-through needs: the
+    tool moves along one Cartesian axis while the other five coordinates of its pose are held
+    (eq. 26), which a 6 x n TCP Jacobian of rank n < 6 cannot do along most axes."""
+    if model.n < MIN_JOINTS:
+        from ..errors import RobotModelError
+        raise RobotModelError(
+            f"robot {model.name!r} has {model.n} joint{'s' if model.n != 1 else ''} "
+            f"({', '.join(model.joint_names)}): lead-through moves the tool along one Cartesian axis "
+            f"while it holds the other five coordinates of its pose, which needs at least {MIN_JOINTS} joints")
+
+
 class LeadThroughController:
     """The sensorless lead-through controller.
 
@@ -118,6 +132,7 @@ class LeadThroughController:
             from ..errors import ConfigError
             raise ConfigError("config", cfg, "must be a ControllerConfig")
         self.n = n = model.n
+        check_lead_through_arm(model)
         self.dt = dt = cfg.dt
         self.backend = cfg.backend
         if cfg.backend == "native":  # the compiled blocks, same interfaces (tests/test_native_equivalence.py)

@@ -78,10 +78,13 @@ def check_parameters(runs, seed, robots) -> tuple[int, int, list[str]]:
         if spec in specs:
             raise ConfigError("--robot", text, "is given twice")
         try:
+            from ...controller.controller import check_lead_through_arm
             from ...sim.mujoco_model import build_mujoco
             from .draw import model_for
 
-            build_mujoco(model_for(spec), 1e-3)  # a robot the simulator refuses fails here, not in every run
+            model = model_for(spec)
+            build_mujoco(model, 1e-3)      # a robot the simulator or the controller refuses fails
+            check_lead_through_arm(model)  # here, not in every run
         except OSError as exc:
             raise ConfigError("--robot", text, f"cannot be read: {exc.strerror or exc}") from None
         specs.append(spec)
