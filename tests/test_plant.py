@@ -1,12 +1,14 @@
 """The MuJoCo plant: dynamics agree with the Pinocchio model, the servo holds, pushes are felt."""
 
 from dataclasses import replace
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from leadthrough.errors import ConfigError
+from leadthrough.io.robot_files import bundled_robot_names, load_robot
 from leadthrough.sim import Plant, PlantConfig
 
 from conftest import random_configurations
@@ -69,13 +71,28 @@ def test_servo_torque_balances_a_steady_push(panda):
     assert np.allclose(sample.tau, expected, atol=0.05)
 
 
-def test_ground_truth_twist_is_j_qd(panda):
-    plant = Plant(panda, PlantConfig())
-    plant.reset(panda.home, qd0=np.array([0.1, -0.2, 0.3, 0.1, 0.2, -0.1, 0.3]))
+USER_ROBOTS = Path(__file__).parent / "data" / "robots"
+ARMS_WITH_USER_FILES = [*bundled_robot_names(), *(str(p) for p in sorted(USER_ROBOTS.glob("*.toml"))
+                                                    if p.stem != "romeo_left")]  # (refused: test_arms.py)
+
+
+@pytest.mark.parametrize("arm", ARMS_WITH_USER_FILES)
+def test_ground_truth_twist_is_j_qd_and_the_tcp_s_own_motion(arm):
+    """The truth twist is the TCP frame's, on every arm, also where the TCP link's centre of
+    mass lies elsewhere (z1's gripper 48 mm, PR2's tool frame 0.18 m): J qd, and its linear
+    part the finite difference of the TCP position."""
+    model = load_robot(arm)
+    plant = Plant(model, PlantConfig())
+    rng = np.random.default_rng(3)
+    plant.reset(model.home, qd0=0.3 * rng.standard_normal(model.n))
     for _ in range(7):
         sample = plant.step()
-    assert np.allclose(plant.tcp_twist(), panda.tcp_jacobian(sample.q_true) @ sample.qd_true, atol=1e-12)
-    assert np.allclose(plant.tcp_pose()[0], panda.tcp_pose(sample.q_true).position, atol=1e-12)
+    twist, position = plant.tcp_twist(), plant.tcp_pose()[0]
+    assert np.allclose(twist, model.tcp_jacobian(sample.q_true) @ sample.qd_true, atol=1e-12)
+    assert np.allclose(position, model.tcp_pose(sample.q_true).position, atol=1e-12)
+    h = 1e-7
+    moved = model.tcp_pose(sample.q_true + h * sample.qd_true).position
+    np.testing.assert_allclose(twist[:3], (moved - position) / h, atol=1e-6)
 
 
 def test_truth_perturbation_is_seeded_and_bounded(panda):

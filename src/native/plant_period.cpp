@@ -224,7 +224,8 @@ double PlantPeriod::sync_tcp(double synced_time, double* position, double* rotat
   std::memcpy(position, d_->xpos + 3 * tcp_body_, 3 * sizeof(double));
   std::memcpy(rotation, d_->xmat + 9 * tcp_body_, 9 * sizeof(double));
   mjtNum velocity[6];  // (angular, linear)
-  f_.object_velocity(m_, d_, mjOBJ_BODY, tcp_body_, velocity, 0);
+  // XBODY: at the TCP body's frame, not at its centre of mass (plant.py, tcp_twist_into)
+  f_.object_velocity(m_, d_, mjOBJ_XBODY, tcp_body_, velocity, 0);
   std::memcpy(twist, velocity + 3, 3 * sizeof(double));
   std::memcpy(twist + 3, velocity, 3 * sizeof(double));
   return d_->time;

@@ -348,7 +348,9 @@ class Plant:
         """:meth:`tcp_twist` written into ``out`` (6,), returned."""
         self._sync_kinematics()
         twist = self._twist
-        mujoco.mj_objectVelocity(self.mj_model, self.mj_data, mujoco.mjtObj.mjOBJ_BODY,
+        # XBODY: at the body's frame, the TCP (BODY would be at its centre of mass, xipos, which a
+        # TCP link with a mass or an inertial offset has elsewhere: z1's gripper 48 mm away)
+        mujoco.mj_objectVelocity(self.mj_model, self.mj_data, mujoco.mjtObj.mjOBJ_XBODY,
                                  self.tcp_body, twist, 0)
         np.copyto(out.reshape(2, 3), self._twist_swapped)  # (linear, angular)
         return out
