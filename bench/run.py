@@ -654,6 +654,9 @@ def write_readme(results: dict, path: Path, command: str) -> None:
           "The *true floor* (`bench/floor.py`) records the same calls of the Python cycle, cycle by cycle with "
           "copies of their arguments, and replays them alone, each cycle's calls timed together by "
           "`perf_counter` without a profiler (fastest of 3 passes per cycle, median over the recorded cycles: up to 2,000, after the warm-up).", "",
+          "The core's DAQP call outside Python, and where its time goes: `.venv/bin/python bench/daqp_floor.py --perf` "
+          "(the recorded QPs through `src/native/qp.cpp`, perf's split; not part of `make bench`; docs/decisions.md, "
+          "\"The QP goal of 5x: DAQP's floor on these QPs\").", "",
           "## Machine", "",
           f"- CPU: {m['cpu']} ({m['cpu_mhz']} MHz), {m['logical_cpus']} logical CPUs ({m['usable_cpus']} usable)",
           f"- {m['platform']}, Python {m['python']}, OPENBLAS_NUM_THREADS={m['blas_threads']}",
