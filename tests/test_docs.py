@@ -74,6 +74,11 @@ ARM_URDF = f"""<robot name="arm">
   <link name="tool"/>
 </robot>
 """
+
+# example-robot-data's SO-101: 5 joints once its gripper is locked (docs/robots.md)
+SO101 = ('name = "so101"\nurdf = "package://example-robot-data/robots/so_arm_description/urdf/so101.urdf"\n'
+         'tcp = "gripper_frame_link"\nlocked_joints = ["gripper"]\n')
+
 CASES = [
     run("unknown-controller-key", controller={"maj_sett": 20}),
     run("unknown-top-key", durration=3),
@@ -130,6 +135,8 @@ CASES = [
     DocCase("unstable", "scenarios.md", RUN, {"s.toml": _scenario(duration=0.5)}, prepare=_unstable),
     DocCase("urdf-no-inertial", "robots.md", ["run", "arm.toml", "--out", "out"],
             {"arm.toml": _scenario(robot={"urdf": "arm.urdf", "tcp": "tool"}), "arm.urdf": ARM_URDF}),
+    DocCase("arm-five-joints", "robots.md", ["run", "s.toml", "--out", "out"],
+            {"s.toml": _scenario(robot={"model": "so101.toml"}), "so101.toml": SO101}),
 ]
 
 
