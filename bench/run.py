@@ -469,6 +469,19 @@ def write_readme(results: dict, path: Path, command: str) -> None:
                  f"{s['median_us']:.0f} / {s['p99_us']:.0f} / {s['p99.9_us']:.0f} / {s['max_us']:.0f} us | "
                  f"<= 100 / <= 250 / - / < 1000 us | median {_ok(s['goals_met']['median'])}, "
                  f"p99 {_ok(s['goals_met']['p99'])}, max {_ok(s['goals_met']['max'])} |")
+        if "cpu_max_us" in s:
+            L.append(f"| 1 | same, thread CPU time of the call | {s['cpu_median_us']:.0f} / {s['cpu_p99_us']:.0f} / "
+                     f"{s['cpu_p99.9_us']:.0f} / {s['cpu_max_us']:.0f} us | | {s['over_1ms']} cycles over 1 ms "
+                     f"of wall time, {s['preempted_cycles']} preempted |")
+    s = nat.get("realtime_gc_enabled")
+    if s:  # a robot's real-time thread: SCHED_FIFO, memory locked
+        L.append(f"| 1 | **native** `step`, {s['scheduler']}, memory {'locked' if s.get('memory_locked') else 'not locked'}, "
+                 f"gc on, {s['cycles']:,} cycles: median / p99 / p99.9 / max | {s['median_us']:.0f} / "
+                 f"{s['p99_us']:.0f} / {s['p99.9_us']:.0f} / {s['max_us']:.0f} us | <= 100 / <= 250 / - / < 1000 us | "
+                 f"median {_ok(s['goals_met']['median'])}, p99 {_ok(s['goals_met']['p99'])}, "
+                 f"max {_ok(s['goals_met']['max'])} ({s['over_1ms']} cycles over 1 ms) |")
+    elif nat.get("realtime_error"):
+        L.append(f"| 1 | native `step` at SCHED_FIFO | not run: {nat['realtime_error']} | | |")
     s = nat.get("capsules_gc_enabled")
     if s:
         L.append(f"| 1 | same, `link_geometry = \"capsules\"` (the default is convex), gc on, {s['cycles']:,} "
