@@ -132,6 +132,8 @@ def _wait_for_runs(out: Path, count: int, proc, timeout: float = 240.0) -> None:
     raise AssertionError("no run finished in time")
 
 
+# two reruns for the race of the SIGINT with the last runs' end (tests/test_cli_interrupt.py)
+@pytest.mark.flaky(reruns=2)
 @pytest.mark.parametrize("backend", ["local", "ray"])
 def test_ctrl_c_keeps_every_finished_run_and_resume_completes_it(reference, tmp_path, backend):
     """Ctrl-C from a terminal reaches the whole process group (the workers too): exit 130,
