@@ -104,12 +104,20 @@ def run_subprocess(argv: list[str], cwd: str | Path | None = None, timeout: floa
     return CliResult(proc.returncode, proc.stdout, proc.stderr)
 
 
+def default_sigint() -> None:
+    """In a child before it execs: SIGINT to its default, as a command typed at a terminal has it.
+    A process started in the background by a non-interactive shell (``cmd &``, ``nohup``)
+    inherits SIGINT ignored, and Python then installs no KeyboardInterrupt: a test of Ctrl-C
+    would see the command finish instead (exit 0 for 130), wherever the test suite was started."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 class Running:
     """A CLI subprocess whose stderr is read as it comes (to know when it is at work)."""
 
     def __init__(self, argv: list[str], cwd: str | Path | None = None):
         self.proc = subprocess.Popen(cli_command(argv), cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                     env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                                     env={**os.environ, "PYTHONUNBUFFERED": "1"}, preexec_fn=default_sigint)
         self._err = bytearray()
         self._out = bytearray()
         self._threads = [threading.Thread(target=self._pump, args=(self.proc.stderr, self._err), daemon=True),

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cli_harness import default_sigint
 from leadthrough.apps.campaign import CampaignStopped, failed, random_scenario, run_campaign, run_one, totals_of
 from leadthrough.apps.campaign.draw import (CLEARANCE, MIN_GAP, base_box_distance, capsule_box_distances,
                                             default_robots, model_for, robot_for)
@@ -116,7 +117,7 @@ def test_the_ray_backend_gives_the_same_results(reference, tmp_path):
 
 def _start(argv, cwd):
     return subprocess.Popen([sys.executable, "-m", "leadthrough.cli", *argv], cwd=cwd, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, start_new_session=True)
+                            stderr=subprocess.PIPE, start_new_session=True, preexec_fn=default_sigint)
 
 
 def _wait_for_runs(out: Path, count: int, proc, timeout: float = 240.0) -> None:
@@ -132,8 +133,6 @@ def _wait_for_runs(out: Path, count: int, proc, timeout: float = 240.0) -> None:
     raise AssertionError("no run finished in time")
 
 
-# two reruns for the race of the SIGINT with the last runs' end (tests/test_cli_interrupt.py)
-@pytest.mark.flaky(reruns=2)
 @pytest.mark.parametrize("backend", ["local", "ray"])
 def test_ctrl_c_keeps_every_finished_run_and_resume_completes_it(reference, tmp_path, backend):
     """Ctrl-C from a terminal reaches the whole process group (the workers too): exit 130,

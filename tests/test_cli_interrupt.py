@@ -152,11 +152,6 @@ INTERRUPTIBLE = {
 }
 
 
-# A race with the machine, not with the code: the SIGINT goes out once the progress bar shows
-# work, and a stall of this test's vCPU (a whole serial part of one fresh clone, 2026-12-25)
-# let the work (~1 s) finish first: exit 0 for 130 in 6 cases at once, passing when run again.
-# Two reruns; a Ctrl-C that is mishandled fails all three (docs/decisions.md, "Reruns ...").
-@pytest.mark.flaky(reruns=2)
 @pytest.mark.parametrize("command", sorted(INTERRUPTIBLE))
 def test_ctrl_c_stops_cleanly_keeping_what_is_complete(command, tmp_path):
     spec = INTERRUPTIBLE[command]

@@ -29,6 +29,7 @@ pytest.importorskip("pylibfranka")
 pytest.importorskip("franky_sim")
 
 import franka_sim  # noqa: E402 (tests/franka_sim.py)
+from cli_harness import default_sigint  # noqa: E402
 
 SCHEMA = json.loads((Path(__file__).parents[1] / "docs" / "contract" / "metrics.schema.json").read_text())
 V_MAX = 0.1  # [m/s]
@@ -117,7 +118,7 @@ def test_identify_then_guide_on_franky_sim(tmp_path):
         proc = subprocess.Popen([sys.executable, "-m", "leadthrough.cli", "drive",
                                  str(scenario(tmp_path / "long.toml", host, str(ident), duration=60.0)),
                                  "--out", str(tmp_path / "interrupted"), "--quiet"],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
         try:
             deadline = time.monotonic() + 120.0
             while sim.session.value < 3 and proc.poll() is None and time.monotonic() < deadline:

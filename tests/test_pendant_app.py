@@ -267,8 +267,8 @@ def test_store_pose_adds_a_row(page, app):
     assert np.allclose(w.position, app.model.tcp_pose(w.q).position, atol=1e-9)
 
 
-# two reruns: in a fresh clone whose test process stalled (2026-12-25, 05:11-05:17 UTC, the
-# Ctrl-C tests failing beside it), the drag left the handle 9 mm out and no axis was taken
+# two reruns: in a fresh clone (2026-12-25, 05:11-05:17 UTC) the loop ran 47 cycles late and 7
+# overran, the drag left the handle 9 mm out, and no axis was taken within the wait
 @pytest.mark.flaky(reruns=2)
 def test_dragging_the_handle_along_x_moves_the_tcp_along_x(page, app):
     client = controller(app)
