@@ -99,3 +99,31 @@ def test_the_compiled_period_computes_the_python_loops_bits(panda, case):
         assert saturated > 20
     if case == "contacts":
         assert contacts > 20
+
+
+@pytest.mark.parametrize("arm", ["z1", "tests/data/robots/pr2_left.toml"])
+def test_the_compiled_period_s_tcp_twist_is_the_tcp_frame_s(arm):
+    """On arms whose TCP link has its centre of mass away from the TCP (z1 48 mm, PR2 0.18 m):
+    the compiled period's truth twist is the Python loop's, and J qd at the TCP."""
+    from pathlib import Path
+
+    from leadthrough.io.robot_files import load_robot
+
+    model = load_robot(arm if not arm.endswith(".toml") else str(Path(__file__).parents[1] / arm))
+    robots = _pair(model, PlantConfig(seed=3))
+    for r in robots:
+        r.start()
+    rng = np.random.default_rng(5)
+    q, qd = np.array(model.home, dtype=float), np.zeros(model.n)
+    for k in range(60):
+        for r in robots:
+            r.read()
+        qd = np.clip(qd + 0.004 * rng.normal(0.0, 3.0, model.n), -np.asarray(model.qd_max), np.asarray(model.qd_max))
+        q = q + 0.004 * qd
+        for r in robots:
+            r.write(Command(q_ref=q.copy(), qd_ref=qd.copy(), u=np.zeros(model.n)))
+        assert _state(robots[0]) == _state(robots[1]), f"cycle {k}"
+    truth = robots[0].truth
+    expected = model.tcp_jacobian(truth.q) @ truth.qd
+    assert np.abs(truth.tcp_twist).max() > 1e-3  # the arm moves
+    np.testing.assert_allclose(truth.tcp_twist, expected, atol=1e-12)
