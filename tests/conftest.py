@@ -31,6 +31,9 @@ from leadthrough.io.robot_files import load_robot, robot_from_urdf
 
 DATA = Path(__file__).parent / "data"
 MY_ARM_URDF = DATA / "my_arm_description" / "urdf" / "my_arm.urdf"
+# the user arms' robot files (not bundled) that lead-through takes (romeo_left.toml is refused)
+USER_ARMS = tuple(str(DATA / "robots" / f) for f in ("tiago_arm.toml", "tiago_pro_left.toml", "pr2_left.toml",
+                                                     "g1_left.toml", "centauro_left.toml", "alex_left.toml"))
 
 
 @pytest.fixture(scope="session")

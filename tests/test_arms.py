@@ -20,13 +20,11 @@ from leadthrough.scenario import run_scenario, scenario_from_dict
 from leadthrough.scenario.pushes import PUSH_FORCE, PUSH_TORQUE, axis_pushes
 from leadthrough.sim.plant import Plant, PlantConfig
 
-from conftest import MY_ARM_URDF
+from conftest import MY_ARM_URDF, USER_ARMS
 
 # the bundled arms, and the arms of mobile manipulators (TIAGo, TIAGo Pro, PR2, Centauro) and
 # humanoids (G1, Alex) given as a user's robot files
 ROBOT_FILES = Path(__file__).parent / "data" / "robots"
-USER_ARMS = tuple(str(ROBOT_FILES / f) for f in ("tiago_arm.toml", "tiago_pro_left.toml", "pr2_left.toml", "g1_left.toml",
-                                                 "centauro_left.toml", "alex_left.toml"))
 ARMS = [*bundled_robot_names(), *USER_ARMS]
 HOLD_SHARE = 0.10           # of each joint's effort limit
 HOLD_DEFLECTION = 1e-3      # [rad]

@@ -294,7 +294,7 @@ def test_a_curved_link_near_an_obstacle_keeps_the_tool_on_its_axis(seed):
     assert_on_axis_and_safe(campaign_metrics(seed, VERTEX_SEEDS), qp_failures=0)
 
 
-# 120-run campaign on the user arms (seed 0, the robot files of tests/test_arms.py's USER_ARMS,
+# 120-run campaign on the user arms (seed 0, the robot files of tests/conftest.py's USER_ARMS,
 # in that order): 74 pr2_left, Translate Z past a box. The redundancy moved the elbow aside by
 # rolling the upper arm (joint 3 at 1.5 rad/s), which brought a vertex of its hull 2 cm off the
 # box's supporting plane towards it at 0.24 m/s, its own damper violated by up to 2 cm with no

@@ -1,7 +1,6 @@
 """The MuJoCo plant: dynamics agree with the Pinocchio model, the servo holds, pushes are felt."""
 
 from dataclasses import replace
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -11,7 +10,7 @@ from leadthrough.errors import ConfigError
 from leadthrough.io.robot_files import bundled_robot_names, load_robot
 from leadthrough.sim import Plant, PlantConfig
 
-from conftest import random_configurations
+from conftest import USER_ARMS, random_configurations
 
 
 @pytest.fixture(scope="module")
@@ -71,9 +70,7 @@ def test_servo_torque_balances_a_steady_push(panda):
     assert np.allclose(sample.tau, expected, atol=0.05)
 
 
-USER_ROBOTS = Path(__file__).parent / "data" / "robots"
-ARMS_WITH_USER_FILES = [*bundled_robot_names(), *(str(p) for p in sorted(USER_ROBOTS.glob("*.toml"))
-                                                    if p.stem != "romeo_left")]  # (refused: test_arms.py)
+ARMS_WITH_USER_FILES = [*bundled_robot_names(), *USER_ARMS]
 
 
 @pytest.mark.parametrize("arm", ARMS_WITH_USER_FILES)
