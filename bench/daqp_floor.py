@@ -4,9 +4,9 @@ its time goes (docs/decisions.md, "The QP goal of 5x: DAQP's floor on these QPs"
     .venv/bin/python bench/daqp_floor.py [--records bench/qp_records] [--repeats 5] [--perf]
 
 Writes the recorded QPs (``make bench`` records them; exp1..exp4, motion and redundancy
-streams) to a binary file, compiles ``bench/native/daqp_floor.cpp`` with ``src/native/qp.cpp``
-and DAQP's C files from the core's build tree (``build/*/_deps/daqp-*/csrc``, made by ``make
-test``) with the core's flags, and runs it: median / p99 / max of each problem's fastest
+streams) to a binary file, compiles ``bench/native/daqp_floor.cpp`` and links it with the
+core's own objects of ``src/native/qp.cpp`` and DAQP's C files (the build tree ``make test``
+leaves, ``build/*/CMakeFiles/_native.dir``: the core's code, flags and arena), and runs it: median / p99 / max of each problem's fastest
 solve over the repeats. ``--perf``: also under ``perf record``, printing DAQP's functions by
 their share of the samples.
 """
@@ -30,9 +30,6 @@ from leadthrough.io.qp_recording import load_recorded  # noqa: E402
 
 EXPERIMENTS = ("exp1", "exp2", "exp3", "exp4")
 TAGS = ("motion", "redundancy")
-DAQP_FILES = ("api", "auxiliary", "avi", "bnb", "daqp", "daqp_prox", "eq_elim", "factorization", "hierarchical",
-              "presolve", "utils")
-C_FLAGS = ["-O3", "-DNDEBUG", "-fwrapv", "-fassociative-math", "-fno-signed-zeros", "-fno-trapping-math", "-w"]
 CXX_FLAGS = ["-O2", "-DNDEBUG", "-std=c++17"]
 
 
@@ -53,25 +50,25 @@ def dump(records: Path, out: Path) -> int:
     return count
 
 
-def daqp_sources() -> Path:
-    found = sorted(ROOT.glob("build/*/_deps/daqp-*/csrc"))
+def core_objects() -> tuple[Path, list[Path]]:
+    """DAQP's include directory and the core's objects of qp.cpp and DAQP's C files."""
+    found = sorted(ROOT.glob("build/*/CMakeFiles/_native.dir"))
     if not found:
-        sys.exit("daqp_floor: no DAQP sources in build/*/_deps (run make test first, which builds the core)")
-    return found[-1]
+        sys.exit("daqp_floor: no core build in build/*/CMakeFiles/_native.dir (run make test first)")
+    objects = found[-1]
+    daqp = sorted(objects.glob("_deps/daqp-*/csrc/src/*.c.o"))
+    include = sorted(objects.parent.parent.glob("_deps/daqp-*/csrc/include"))
+    qp = objects / "src" / "native" / "qp.cpp.o"
+    if not daqp or not include or not qp.is_file():
+        sys.exit(f"daqp_floor: {objects} lacks qp.cpp.o or DAQP's objects (run make test first)")
+    return include[-1], [qp, *daqp]
 
 
 def build(work: Path) -> Path:
-    csrc = daqp_sources()
-    objects = []
-    for name in DAQP_FILES:
-        obj = work / f"{name}.o"
-        subprocess.run(["gcc", "-c", *C_FLAGS, "-include", str(ROOT / "src/native/daqp_arena.h"),
-                        f"-I{csrc / 'include'}", str(csrc / "src" / f"{name}.c"), "-o", str(obj)], check=True)
-        objects.append(str(obj))
+    include, objects = core_objects()
     exe = work / "daqp_floor"
-    subprocess.run(["g++", *CXX_FLAGS, f"-I{ROOT / 'src/native'}", f"-I{csrc / 'include'}",
-                    str(ROOT / "bench/native/daqp_floor.cpp"), str(ROOT / "src/native/qp.cpp"), *objects,
-                    "-o", str(exe)], check=True)
+    subprocess.run(["g++", *CXX_FLAGS, f"-I{ROOT / 'src/native'}", f"-I{include}",
+                    str(ROOT / "bench/native/daqp_floor.cpp"), *map(str, objects), "-o", str(exe)], check=True)
     return exe
 
 
