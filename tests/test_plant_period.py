@@ -12,10 +12,13 @@ import numpy as np
 import pytest
 
 from leadthrough.controller.command import Command
+from leadthrough.io.robot_files import load_robot
 from leadthrough.motion.obstacles import BoxObstacle
 from leadthrough.sim.hand import OperatorSegment, ScriptedOperator
 from leadthrough.sim.plant import PlantConfig
 from leadthrough.sim.sim_robot import SimRobot
+
+from conftest import DATA
 
 pytest.importorskip("leadthrough._native")
 
@@ -101,15 +104,11 @@ def test_the_compiled_period_computes_the_python_loops_bits(panda, case):
         assert contacts > 20
 
 
-@pytest.mark.parametrize("arm", ["z1", "tests/data/robots/pr2_left.toml"])
+@pytest.mark.parametrize("arm", ["z1", str(DATA / "robots" / "pr2_left.toml")])
 def test_the_compiled_period_s_tcp_twist_is_the_tcp_frame_s(arm):
     """On arms whose TCP link has its centre of mass away from the TCP (z1 48 mm, PR2 0.18 m):
     the compiled period's truth twist is the Python loop's, and J qd at the TCP."""
-    from pathlib import Path
-
-    from leadthrough.io.robot_files import load_robot
-
-    model = load_robot(arm if not arm.endswith(".toml") else str(Path(__file__).parents[1] / arm))
+    model = load_robot(arm)
     robots = _pair(model, PlantConfig(seed=3))
     for r in robots:
         r.start()
